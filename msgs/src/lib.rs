@@ -1,0 +1,1 @@
+//! balancebot message types (wire layouts); see issue "The node set over DDS".

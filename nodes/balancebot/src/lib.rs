@@ -1,0 +1,3 @@
+//! balancebot's in-process core: scenarios, the deterministic lockstep runner and response metrics.
+
+pub mod metrics;

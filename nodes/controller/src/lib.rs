@@ -1,0 +1,54 @@
+//! The four balancing controllers of the paper — PD, LQR, sliding-mode (SMC) and fuzzy (FLC) —
+//! as pure maths behind one [`Controller`] trait, with no I/O.
+//!
+//! Every controller reads a [`plant_sim::State`] in the project's sign convention
+//! (see [`plant_sim::conventions`]) and returns a motor voltage, positive driving forward.
+//! [`config::ControllerConfig`] holds every gain, weight and limit; [`config::build`] turns it
+//! into a boxed controller for the selected [`config::Strategy`].
+
+pub mod config;
+pub mod flc;
+pub mod lqr;
+pub mod pd;
+pub mod position_loop;
+pub mod riccati;
+pub mod safety;
+pub mod smc;
+
+use plant_sim::State;
+
+/// What a controller returns each control period.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlOutput {
+    /// Commanded motor voltage after the controller's own output limit, volts.
+    pub voltage_v: f64,
+    /// True when the output limit clipped the unconstrained control law this period.
+    pub saturated: bool,
+}
+
+/// Diagnostics of the last update, computed on demand (not on the hot path).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Diagnostics {
+    /// Sliding-surface value S (SMC only).
+    pub sliding_surface: Option<f64>,
+    /// Rule firing strengths in rule-table order, row-major (FLC only).
+    pub fuzzy_activations: Option<Vec<f64>>,
+    /// Tilt reference produced by the outer position loop, radians (when one is enabled).
+    pub tilt_reference_rad: Option<f64>,
+}
+
+/// A balancing control law. Implementations are deterministic: the same sequence of calls gives
+/// bit-identical outputs.
+pub trait Controller: Send {
+    /// Strategy name: `pd`, `lqr`, `smc` or `flc`.
+    fn name(&self) -> &'static str;
+    /// One control period: read the state estimate, return the voltage to apply until the next
+    /// call. `period_s` is the time since the previous call (the control period).
+    fn update(&mut self, state: &State, period_s: f64) -> ControlOutput;
+    /// Forget all internal state (integrators, filters, previous samples).
+    fn reset(&mut self);
+    /// Diagnostics of the last update.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::default()
+    }
+}

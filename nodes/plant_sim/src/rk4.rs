@@ -1,0 +1,1 @@
+//! rk4 (placeholder)
