@@ -52,3 +52,18 @@ pub trait Controller: Send {
         Diagnostics::default()
     }
 }
+
+/// Clips `voltage_v` to `±limit_v` (`limit_v == 0` means no limit) and reports whether it did.
+pub fn saturate(voltage_v: f64, limit_v: f64) -> ControlOutput {
+    if limit_v > 0.0 && voltage_v.abs() > limit_v {
+        ControlOutput {
+            voltage_v: limit_v.copysign(voltage_v),
+            saturated: true,
+        }
+    } else {
+        ControlOutput {
+            voltage_v,
+            saturated: false,
+        }
+    }
+}
