@@ -2,11 +2,11 @@
 //! factory that builds the selected strategy.
 
 use crate::Controller;
-use crate::flc::FlcConfig;
-use crate::lqr::LqrConfig;
-use crate::pd::PdConfig;
+use crate::flc::{Flc, FlcConfig};
+use crate::lqr::{Lqr, LqrConfig};
+use crate::pd::{Pd, PdConfig};
 use crate::safety::SafetyConfig;
-use crate::smc::SmcConfig;
+use crate::smc::{Smc, SmcConfig};
 use params::{ParamError, Validate};
 use plant_sim::linearize::LinearModel;
 use serde::Deserialize;
@@ -72,19 +72,35 @@ impl Validate for ControllerConfig {
 
 /// Builds the controller for `strategy` (usually `config.strategy`). `model` is the linear model
 /// of the plant being controlled, used by the LQR solve and the SMC equivalent control.
+/// Errors name the key (relative to the controller section) that made the build fail.
 pub fn build(
     strategy: Strategy,
     config: &ControllerConfig,
     model: &LinearModel,
 ) -> Result<Box<dyn Controller>, ParamError> {
-    todo_build(strategy, config, model)
+    params::require_positive("control_period_s", config.control_period_s)?;
+    params::require_non_negative("voltage_limit_v", config.voltage_limit_v)?;
+    let limit_v = config.voltage_limit_v;
+    let period_s = config.control_period_s;
+    Ok(match strategy {
+        Strategy::Pd => Box::new(Pd::new(&config.pd, limit_v).map_err(|e| e.within("pd"))?),
+        Strategy::Lqr => Box::new(
+            Lqr::new(&config.lqr, model, period_s, limit_v).map_err(within_unless_top("lqr"))?,
+        ),
+        Strategy::Smc => Box::new(
+            Smc::new(&config.smc, model, period_s, limit_v).map_err(within_unless_top("smc"))?,
+        ),
+        Strategy::Flc => Box::new(Flc::new(&config.flc, limit_v).map_err(|e| e.within("flc"))?),
+    })
 }
 
-// Filled in by the controller implementations.
-fn todo_build(
-    _strategy: Strategy,
-    _config: &ControllerConfig,
-    _model: &LinearModel,
-) -> Result<Box<dyn Controller>, ParamError> {
-    Err(ParamError::new("strategy", "not implemented yet"))
+/// Keys of the controller section itself (period, limit) stay unprefixed.
+fn within_unless_top(prefix: &'static str) -> impl Fn(ParamError) -> ParamError {
+    move |e| {
+        if e.key == "control_period_s" || e.key == "voltage_limit_v" {
+            e
+        } else {
+            e.within(prefix)
+        }
+    }
 }

@@ -30,8 +30,14 @@ impl PositionLoopConfig {
     }
 
     /// The tilt reference for the given state and position reference (`x_ref`, metres).
-    pub fn tilt_reference_rad(&self, position_m: f64, velocity_m_s: f64, position_reference_m: f64) -> f64 {
-        let raw = -(self.kp_rad_per_m * (position_m - position_reference_m) + self.kd_rad_s_per_m * velocity_m_s);
+    pub fn tilt_reference_rad(
+        &self,
+        position_m: f64,
+        velocity_m_s: f64,
+        position_reference_m: f64,
+    ) -> f64 {
+        let raw = -(self.kp_rad_per_m * (position_m - position_reference_m)
+            + self.kd_rad_s_per_m * velocity_m_s);
         if self.max_tilt_reference_rad > 0.0 {
             raw.clamp(-self.max_tilt_reference_rad, self.max_tilt_reference_rad)
         } else {
