@@ -14,6 +14,11 @@
 //!   `V̇_C = (−K1·A₄·ṡ + K2·ë + K3·ė + K4·e) / (K1·B₄)`; the boundary-layer switching term (eq. 29)
 //!   `V̇_D = sgn(K1·B₄)·K_D·S/(|S| + δ)` gives `Ṡ = −|K1·B₄|·K_D·S/(|S| + δ)`, a reaching law that
 //!   drives `S` to zero;
+//! - optionally (`reaching_rate_per_s` = `k > 0`), `V̇_C` also carries a proportional reaching
+//!   term `k·S/(K1·B₄)`, which adds `−k·S` to `Ṡ`: the constant-plus-proportional reaching law
+//!   `Ṡ = −k·S − ε·sat(S)` of Gao and Hung (1993). Eq. 28 leaves `U_C = F(x, r, e)` open; this
+//!   term matters when `δ` is as small as Table 3's 0.02, which caps `K_D` (below) so low that
+//!   the switching term alone needs seconds to bring a disturbed `S` back to the surface;
 //! - `V` is integrated (forward Euler at the control period) and is the output.
 //!
 //! The voltage is continuous (no chattering), and once on the surface the error obeys
@@ -23,7 +28,8 @@
 //!
 //! `K_D` (`switching_gain`, V/s) is not in Table 3. It sets the reaching speed
 //! `|Ṡ| = |K1·B₄|·K_D` outside the boundary layer and the rate `|K1·B₄|·K_D/δ` inside it; the
-//! latter must stay below `1/period` for the Euler step to be stable, which [`Smc::new`] checks.
+//! latter, plus `k`, must stay below `1/period` for the Euler step to be stable, which
+//! [`Smc::new`] checks.
 //! `θ_ref` and its derivatives: the reference from the optional outer position loop is treated
 //! as constant between periods (its derivatives are not fed into `ė`, `ë`).
 //!
@@ -63,6 +69,9 @@ pub struct SmcConfig {
     pub boundary_layer: f64,
     /// Switching gain `K_D` of eq. 29 applied to `V̇`, V/s (not in Table 3).
     pub switching_gain: f64,
+    /// Proportional reaching rate `k` of `Ṡ = −k·S − …`, 1/s (0, the default, = eq. 29 alone).
+    #[serde(default)]
+    pub reaching_rate_per_s: f64,
     /// Clamp on `|∫e|`, rad·s (0 = no clamp).
     #[serde(default = "default_integral_limit")]
     pub integral_limit_rad_s: f64,
@@ -92,6 +101,7 @@ impl SmcConfig {
         k4: 1.2,
         boundary_layer: 0.02,
         switching_gain: 0.05,
+        reaching_rate_per_s: 0.0,
         integral_limit_rad_s: 1.0,
         start_on_surface: true,
         position_loop: PositionLoopConfig {
@@ -110,6 +120,7 @@ impl Validate for SmcConfig {
         params::require_non_negative("k4", self.k4)?;
         params::require_positive("boundary_layer", self.boundary_layer)?;
         params::require_non_negative("switching_gain", self.switching_gain)?;
+        params::require_non_negative("reaching_rate_per_s", self.reaching_rate_per_s)?;
         params::require_non_negative("integral_limit_rad_s", self.integral_limit_rad_s)?;
         self.position_loop
             .validate()
@@ -156,13 +167,14 @@ impl Smc {
                 "the SMC needs a linear model whose voltage reaches the tilt acceleration (B₄ ≠ 0)",
             ));
         }
-        let layer_rate_per_s =
-            (config.k1 * b4).abs() * config.switching_gain / config.boundary_layer;
+        let layer_rate_per_s = (config.k1 * b4).abs() * config.switching_gain
+            / config.boundary_layer
+            + config.reaching_rate_per_s;
         if layer_rate_per_s * control_period_s >= 1.0 {
             return Err(ParamError::new(
                 "switching_gain",
                 format!(
-                    "too large for the control period: |k1·B₄|·switching_gain/boundary_layer = {layer_rate_per_s:.1}/s \
+                    "too large for the control period: |k1·B₄|·switching_gain/boundary_layer + reaching_rate_per_s = {layer_rate_per_s:.1}/s \
                      must stay below 1/control_period_s = {:.1}/s (B₄ = {b4})",
                     1.0 / control_period_s
                 ),
@@ -251,9 +263,10 @@ impl Controller for Smc {
         let k1_b4 = c.k1 * self.b4;
         let v_dot_equivalent =
             (c.k1 * e_dddot_free + c.k2 * e_ddot + c.k3 * e_dot + c.k4 * e) / k1_b4;
+        let v_dot_reaching = c.reaching_rate_per_s * surface / k1_b4;
         let v_dot_switching =
             k1_b4.signum() * c.switching_gain * surface / (surface.abs() + c.boundary_layer);
-        let next = v + (v_dot_equivalent + v_dot_switching) * dt;
+        let next = v + (v_dot_equivalent + v_dot_reaching + v_dot_switching) * dt;
         self.last_surface = Some(surface);
 
         let out = saturate(next, self.voltage_limit_v);

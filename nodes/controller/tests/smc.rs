@@ -149,6 +149,7 @@ pub const TUNED_12V: SmcConfig = SmcConfig {
     k4: 600.0,
     boundary_layer: 5.0,
     switching_gain: 307.0,
+    reaching_rate_per_s: 0.0,
     integral_limit_rad_s: 1.0,
     start_on_surface: true,
     position_loop: PositionLoopConfig {
