@@ -1,3 +1,10 @@
-//! balancebot's in-process core: scenarios, the deterministic lockstep runner and response metrics.
+//! balancebot's in-process core: configuration assembly, scenarios, the deterministic lockstep
+//! runner, response metrics, model analysis and reports. No DDS here: tests and batch runs
+//! drive it directly.
 
 pub mod metrics;
+pub mod model;
+pub mod report;
+pub mod runner;
+pub mod scenario;
+pub mod setup;

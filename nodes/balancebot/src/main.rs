@@ -1,1 +1,279 @@
-fn main() {}
+//! `balancebot`: model analysis, in-process simulation runs and response metrics for the
+//! two-wheeled self-balancing robot of the paper.
+
+use balancebot::report;
+use balancebot::setup::{self, Choices};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use plant_sim::params::PlantModel;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "balancebot",
+    version,
+    about = "Two-wheeled self-balancing robot: plant models, PD/LQR/SMC/FLC controllers, scenarios and metrics",
+    long_about = "Two-wheeled self-balancing robot: plant models, PD/LQR/SMC/FLC controllers, scenarios and metrics.\n\n\
+Configuration comes from ROS 2 parameter files: the built-in Table 1 robot, a preset (controller gains \
+and plant options), a scenario (initial state, disturbance, duration), then any --params-file and \
+--param NODE.KEY:=VALUE overrides, later ones winning key by key. Units are SI; the sign convention \
+is x forward, tilt positive leaning forward, positive voltage driving forward."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Linearize the plant at upright and print A, B, eigenvalues, controllability, the θ/V
+    /// transfer function, the LQR gain for the configured Q, R and the closed-loop eigenvalues,
+    /// beside the paper's eq. 5/6.
+    Model {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a scenario in-process (lockstep, deterministic) and print the metric table.
+    Sim {
+        /// Control law, `all` for the four-controller comparison, or `open-loop` to apply the
+        /// voltages of --input-csv.
+        #[arg(long, value_enum, default_value = "lqr")]
+        controller: ControllerChoice,
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Open-loop input: CSV with columns `t,voltage` (s, V); the voltage of a row is held
+        /// until the next row.
+        #[arg(long, value_name = "FILE")]
+        input_csv: Option<PathBuf>,
+        /// Write the trajectory as CSV with columns `t,x,x_dot,theta,theta_dot,voltage` (SI).
+        /// With `--controller all`, one file per controller: FILE with `-pd`, `-lqr`, … before
+        /// the extension.
+        #[arg(long, value_name = "FILE")]
+        output_csv: Option<PathBuf>,
+        /// Output format of the metric table.
+        #[arg(long, value_enum, default_value = "markdown")]
+        format: report::Format,
+    },
+    /// Compute response metrics of one column of a CSV file (e.g. a trajectory from `sim`).
+    Metrics {
+        /// CSV file with a header; must have a column `t` (s).
+        #[arg(long, value_name = "FILE")]
+        input_csv: PathBuf,
+        /// Column to analyse.
+        #[arg(long, default_value = "theta")]
+        signal: String,
+        /// Step-response metrics (python-control `step_info` definitions) instead of
+        /// disturbance-response metrics.
+        #[arg(long)]
+        step: bool,
+        /// Final value for --step (default: the last sample).
+        #[arg(long, allow_negative_numbers = true)]
+        yfinal: Option<f64>,
+        /// Disturbance onset, s (disturbance metrics are measured from here).
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        t0: f64,
+        /// Reference the signal should return to.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        reference: f64,
+    },
+    /// Export the fuzzy controller's rule surface (paper Fig. 13) as CSV and/or SVG.
+    FlcSurface {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Grid points per input axis.
+        #[arg(long, default_value_t = 41)]
+        grid: usize,
+        /// CSV output with columns `error,d_error,output_v` (normalised inputs).
+        #[arg(long, value_name = "FILE")]
+        csv: Option<PathBuf>,
+        /// SVG heat-map output.
+        #[arg(long, value_name = "FILE")]
+        svg: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ControllerChoice {
+    Pd,
+    Lqr,
+    Smc,
+    Flc,
+    All,
+    OpenLoop,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum PlantChoice {
+    /// Eq. 1–2 (consistent form) with Table 1 parameters.
+    Nonlinear,
+    /// The paper's eq. 5 as published.
+    PaperLinear,
+}
+
+#[derive(Args, Clone, Debug, Default)]
+struct ConfigArgs {
+    /// Plant model; also picks the preset meant for it (paper-linear → `paper`,
+    /// nonlinear → `nonlinear-12v`) unless --preset is given.
+    #[arg(long, value_enum)]
+    plant: Option<PlantChoice>,
+    /// Preset: `paper` (Table 3 on eq. 5), `nonlinear-12v` (tuned, 12 V limit), or a file.
+    #[arg(long, value_name = "NAME|FILE")]
+    preset: Option<String>,
+    /// Scenario: `paper-impulse` (default), `initial-tilt`, `quiet`, or a file.
+    #[arg(long, value_name = "NAME|FILE")]
+    scenario: Option<String>,
+    /// Extra ROS 2 parameter file(s), applied after the preset and scenario.
+    #[arg(long = "params-file", value_name = "FILE")]
+    params_files: Vec<PathBuf>,
+    /// Override one parameter, e.g. `controller.pd.kp:=3.0` or `balancebot.duration_s:=5`.
+    #[arg(long = "param", short = 'p', value_name = "NODE.KEY:=VALUE")]
+    params: Vec<String>,
+}
+
+impl ConfigArgs {
+    fn choices(&self) -> Choices {
+        Choices {
+            plant: self.plant.map(|p| match p {
+                PlantChoice::Nonlinear => PlantModel::Nonlinear,
+                PlantChoice::PaperLinear => PlantModel::PaperLinear,
+            }),
+            preset: self.preset.clone(),
+            scenario: self.scenario.clone(),
+            params_files: self.params_files.clone(),
+            overrides: self.params.clone(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("balancebot: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Command) -> Result<(), String> {
+    match command {
+        Command::Model { config, json } => {
+            let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
+            let analysis = balancebot::model::analyse(&setup)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&analysis).map_err(|e| e.to_string())?
+                );
+            } else {
+                print!("{}", analysis.to_text());
+            }
+            Ok(())
+        }
+        Command::Sim {
+            controller,
+            config,
+            input_csv,
+            output_csv,
+            format,
+        } => {
+            let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
+            let strategies: Vec<Option<controller::config::Strategy>> = match controller {
+                ControllerChoice::Pd => vec![Some(controller::config::Strategy::Pd)],
+                ControllerChoice::Lqr => vec![Some(controller::config::Strategy::Lqr)],
+                ControllerChoice::Smc => vec![Some(controller::config::Strategy::Smc)],
+                ControllerChoice::Flc => vec![Some(controller::config::Strategy::Flc)],
+                ControllerChoice::All => controller::config::Strategy::ALL
+                    .into_iter()
+                    .map(Some)
+                    .collect(),
+                ControllerChoice::OpenLoop => vec![None],
+            };
+            if controller == ControllerChoice::OpenLoop && input_csv.is_none() {
+                return Err(
+                    "--controller open-loop needs --input-csv FILE (columns t,voltage)".into(),
+                );
+            }
+            if controller != ControllerChoice::OpenLoop && input_csv.is_some() {
+                return Err("--input-csv is only used with --controller open-loop".into());
+            }
+            let inputs = match &input_csv {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .map_err(|e| format!("{}: {e}", path.display()))?;
+                    Some(balancebot::runner::parse_input_csv(
+                        &text,
+                        &path.display().to_string(),
+                    )?)
+                }
+                None => None,
+            };
+            let mut runs = Vec::new();
+            for strategy in &strategies {
+                let run = balancebot::scenario::execute(&setup, *strategy, inputs.as_deref())?;
+                if let Some(path) = &output_csv {
+                    let path = if strategies.len() > 1 {
+                        report::suffixed(path, run.label())
+                    } else {
+                        path.clone()
+                    };
+                    std::fs::write(&path, run.trajectory.to_csv())
+                        .map_err(|e| format!("{}: {e}", path.display()))?;
+                }
+                runs.push(run);
+            }
+            print!("{}", report::render(&setup, &runs, format)?);
+            Ok(())
+        }
+        Command::Metrics {
+            input_csv,
+            signal,
+            step,
+            yfinal,
+            t0,
+            reference,
+        } => {
+            let text = std::fs::read_to_string(&input_csv)
+                .map_err(|e| format!("{}: {e}", input_csv.display()))?;
+            let json = report::csv_metrics(
+                &text,
+                &input_csv.display().to_string(),
+                &signal,
+                step,
+                yfinal,
+                t0,
+                reference,
+            )?;
+            println!("{json}");
+            Ok(())
+        }
+        Command::FlcSurface {
+            config,
+            grid,
+            csv,
+            svg,
+        } => {
+            if csv.is_none() && svg.is_none() {
+                return Err("give --csv FILE and/or --svg FILE".into());
+            }
+            let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
+            let flc =
+                controller::flc::Flc::new(&setup.controller.flc, setup.controller.voltage_limit_v)
+                    .map_err(|e| format!("controller.flc: {e}"))?;
+            let surface = flc.rule_surface(grid);
+            if let Some(path) = csv {
+                std::fs::write(&path, surface.to_csv())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+            if let Some(path) = svg {
+                std::fs::write(&path, surface.to_svg())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+            Ok(())
+        }
+    }
+}

@@ -79,7 +79,10 @@ pub fn require_finite(key: &str, value: f64) -> Result<(), ParamError> {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(ParamError::new(key, format!("must be a finite number (got {value})")))
+        Err(ParamError::new(
+            key,
+            format!("must be a finite number (got {value})"),
+        ))
     }
 }
 
@@ -119,6 +122,13 @@ pub fn require_in_range(key: &str, value: f64, low: f64, high: f64) -> Result<()
 /// An error in the configuration, as one line naming the file, the key and the problem.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConfigError(String);
+
+impl ConfigError {
+    /// An error about the configuration as a whole (not one key), e.g. an unknown preset.
+    pub fn new(message: impl Into<String>) -> Self {
+        ConfigError(message.into())
+    }
+}
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -161,7 +171,8 @@ impl ParameterSet {
     /// Loads parameter-file text; `origin` names it in error messages.
     pub fn load_str(&mut self, text: &str, origin: &str) -> Result<(), ConfigError> {
         let fail = |problem: String| ConfigError(format!("{origin}: {problem}"));
-        let root: Value = serde_yaml_ng::from_str(text).map_err(|e| fail(format!("not valid YAML: {e}")))?;
+        let root: Value =
+            serde_yaml_ng::from_str(text).map_err(|e| fail(format!("not valid YAML: {e}")))?;
         let Value::Mapping(nodes) = root else {
             return Err(fail(
                 "a parameter file must map node names to `ros__parameters` sections".into(),
@@ -169,7 +180,8 @@ impl ParameterSet {
         };
         let mut parsed = Vec::new();
         for (node, section) in nodes {
-            let node = scalar_key(&node).ok_or_else(|| fail("node names must be strings".into()))?;
+            let node =
+                scalar_key(&node).ok_or_else(|| fail("node names must be strings".into()))?;
             let params = match section {
                 Value::Mapping(mut m) if m.len() == 1 => m.remove("ros__parameters"),
                 _ => None,
@@ -205,11 +217,17 @@ impl ParameterSet {
     pub fn set_override(&mut self, node: &str, key: &str, value: &str) -> Result<(), ConfigError> {
         let origin = "command line";
         let parsed: Value = serde_yaml_ng::from_str(value).map_err(|e| {
-            ConfigError(format!("{origin}: parameter '{}': not a value: {e}", qualified(node, key)))
+            ConfigError(format!(
+                "{origin}: parameter '{}': not a value: {e}",
+                qualified(node, key)
+            ))
         })?;
         let mut flat = Vec::new();
         flatten(key, parsed, &mut flat).map_err(|(key, problem)| {
-            ConfigError(format!("{origin}: parameter '{}': {problem}", qualified(node, &key)))
+            ConfigError(format!(
+                "{origin}: parameter '{}': {problem}",
+                qualified(node, &key)
+            ))
         })?;
         let section = self.sections.entry(selector(node)).or_default();
         for (key, value) in flat {
@@ -235,7 +253,11 @@ impl ParameterSet {
     /// Reads the parameters of `node` under `prefix` (`""` for all) as a typed, validated section.
     /// Unknown keys, missing keys, wrong types and failed validation all give one line naming
     /// the file that set (or should set) the key, the full key, and what is allowed.
-    pub fn read<T: DeserializeOwned + Validate>(&self, node: &str, prefix: &str) -> Result<T, ConfigError> {
+    pub fn read<T: DeserializeOwned + Validate>(
+        &self,
+        node: &str,
+        prefix: &str,
+    ) -> Result<T, ConfigError> {
         let merged = self.merged(node);
         let mut tree = Mapping::new();
         for (key, entry) in &merged {
@@ -269,13 +291,22 @@ impl ParameterSet {
         merged
     }
 
-    fn error_at(&self, node: &str, key: &str, problem: &str, merged: &BTreeMap<String, Entry>) -> ConfigError {
+    fn error_at(
+        &self,
+        node: &str,
+        key: &str,
+        problem: &str,
+        merged: &BTreeMap<String, Entry>,
+    ) -> ConfigError {
         // the file that set this key, or one that set a key beside it, or every file loaded
         let origin = merged
             .get(key)
             .or_else(|| {
                 let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
-                merged.iter().find(|(k, _)| under(k, parent).is_some()).map(|(_, e)| e)
+                merged
+                    .iter()
+                    .find(|(k, _)| under(k, parent).is_some())
+                    .map(|(_, e)| e)
             })
             .map(|e| e.origin.clone())
             .unwrap_or_else(|| {
@@ -285,7 +316,10 @@ impl ParameterSet {
                     self.origins.join(", ")
                 }
             });
-        ConfigError(format!("{origin}: parameter '{}': {problem}", qualified(node, key)))
+        ConfigError(format!(
+            "{origin}: parameter '{}': {problem}",
+            qualified(node, key)
+        ))
     }
 }
 
@@ -300,7 +334,11 @@ fn selector(node: &str) -> String {
 
 fn qualified(node: &str, key: &str) -> String {
     let node = selector(node);
-    if key.is_empty() { node } else { format!("{node}.{key}") }
+    if key.is_empty() {
+        node
+    } else {
+        format!("{node}.{key}")
+    }
 }
 
 fn join(prefix: &str, key: &str) -> String {
@@ -329,11 +367,16 @@ fn scalar_key(v: &Value) -> Option<String> {
 }
 
 /// Nested maps become dotted keys (ROS 2's naming); sequences and scalars are leaves.
-fn flatten(prefix: &str, value: Value, out: &mut Vec<(String, Value)>) -> Result<(), (String, String)> {
+fn flatten(
+    prefix: &str,
+    value: Value,
+    out: &mut Vec<(String, Value)>,
+) -> Result<(), (String, String)> {
     match value {
         Value::Mapping(m) => {
             for (k, v) in m {
-                let k = scalar_key(&k).ok_or_else(|| (prefix.to_string(), "keys must be strings".to_string()))?;
+                let k = scalar_key(&k)
+                    .ok_or_else(|| (prefix.to_string(), "keys must be strings".to_string()))?;
                 flatten(&join(prefix, &k), v, out)?;
             }
             Ok(())
@@ -345,7 +388,10 @@ fn flatten(prefix: &str, value: Value, out: &mut Vec<(String, Value)>) -> Result
             out.push((prefix.to_string(), Value::Sequence(items)));
             Ok(())
         }
-        Value::Null => Err((prefix.to_string(), "has no value (ROS 2 parameters cannot be null)".into())),
+        Value::Null => Err((
+            prefix.to_string(),
+            "has no value (ROS 2 parameters cannot be null)".into(),
+        )),
         leaf => {
             check_leaf(prefix, &leaf)?;
             out.push((prefix.to_string(), leaf));
@@ -356,13 +402,17 @@ fn flatten(prefix: &str, value: Value, out: &mut Vec<(String, Value)>) -> Result
 
 fn check_leaf(key: &str, v: &Value) -> Result<(), (String, String)> {
     match v {
-        Value::Number(n) if n.as_f64().is_some_and(|f| !f.is_finite()) => {
-            Err((key.to_string(), format!("must be a finite number (got {n})")))
-        }
+        Value::Number(n) if n.as_f64().is_some_and(|f| !f.is_finite()) => Err((
+            key.to_string(),
+            format!("must be a finite number (got {n})"),
+        )),
         Value::Mapping(_) | Value::Sequence(_) => {
             Err((key.to_string(), "arrays may hold only scalars".to_string()))
         }
-        Value::Tagged(_) => Err((key.to_string(), "YAML tags are not ROS 2 parameter values".into())),
+        Value::Tagged(_) => Err((
+            key.to_string(),
+            "YAML tags are not ROS 2 parameter values".into(),
+        )),
         _ => Ok(()),
     }
 }
@@ -392,13 +442,21 @@ fn describe_serde_error(path: &str, message: &str) -> (String, String) {
     let quoted = |m: &str, lead: &str| -> Option<(String, String)> {
         let rest = m.strip_prefix(lead)?;
         let (name, tail) = rest.split_once('`')?;
-        Some((name.to_string(), tail.trim_start_matches([',', ' ']).to_string()))
+        Some((
+            name.to_string(),
+            tail.trim_start_matches([',', ' ']).to_string(),
+        ))
     };
     if let Some((field, _)) = quoted(message, "missing field `") {
-        return (join(path, &field), "missing (this key is required)".to_string());
+        return (
+            join(path, &field),
+            "missing (this key is required)".to_string(),
+        );
     }
     if let Some((field, expected)) = quoted(message, "unknown field `") {
-        let allowed = expected.replace("expected one of ", "").replace("expected ", "");
+        let allowed = expected
+            .replace("expected one of ", "")
+            .replace("expected ", "");
         // serde_path_to_error's path already ends at the unknown key
         let key = if path.rsplit('.').next() == Some(field.as_str()) {
             path.to_string()
@@ -408,8 +466,13 @@ fn describe_serde_error(path: &str, message: &str) -> (String, String) {
         return (key, format!("unknown key; allowed keys here: {allowed}"));
     }
     if let Some((variant, expected)) = quoted(message, "unknown variant `") {
-        let allowed = expected.replace("expected one of ", "").replace("expected ", "");
-        return (path.to_string(), format!("unknown value '{variant}'; allowed: {allowed}"));
+        let allowed = expected
+            .replace("expected one of ", "")
+            .replace("expected ", "");
+        return (
+            path.to_string(),
+            format!("unknown value '{variant}'; allowed: {allowed}"),
+        );
     }
     (path.to_string(), message.to_string())
 }
@@ -449,7 +512,9 @@ mod tests {
 
     #[test]
     fn reads_nested_section_and_wildcard() {
-        let s = set("/**:\n  ros__parameters:\n    robot: {mass_kg: 1.5}\nplant_sim:\n  ros__parameters:\n    robot:\n      kind: paper-linear\n");
+        let s = set(
+            "/**:\n  ros__parameters:\n    robot: {mass_kg: 1.5}\nplant_sim:\n  ros__parameters:\n    robot:\n      kind: paper-linear\n",
+        );
         let r: Robot = s.read("/plant_sim", "robot").unwrap();
         assert_eq!(r.mass_kg, 1.5);
         assert_eq!(r.kind, Kind::PaperLinear);
@@ -458,7 +523,11 @@ mod tests {
     #[test]
     fn later_files_and_overrides_win() {
         let mut s = set("plant_sim:\n  ros__parameters:\n    robot: {mass_kg: 1.5}\n");
-        s.load_str("plant_sim:\n  ros__parameters:\n    robot.mass_kg: 2.0\n", "second.yaml").unwrap();
+        s.load_str(
+            "plant_sim:\n  ros__parameters:\n    robot.mass_kg: 2.0\n",
+            "second.yaml",
+        )
+        .unwrap();
         assert_eq!(s.read::<Robot>("plant_sim", "robot").unwrap().mass_kg, 2.0);
         s.set_override("plant_sim", "robot.mass_kg", "3").unwrap();
         assert_eq!(s.read::<Robot>("plant_sim", "robot").unwrap().mass_kg, 3.0);
@@ -467,23 +536,41 @@ mod tests {
     #[test]
     fn unknown_key_names_file_key_and_allowed() {
         let s = set("plant_sim:\n  ros__parameters:\n    robot: {mass_kg: 1.5, mas_kg: 2}\n");
-        let e = s.read::<Robot>("plant_sim", "robot").unwrap_err().to_string();
-        assert!(e.starts_with("config/robot.yaml: parameter 'plant_sim.robot.mas_kg': unknown key"), "{e}");
+        let e = s
+            .read::<Robot>("plant_sim", "robot")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("config/robot.yaml: parameter 'plant_sim.robot.mas_kg': unknown key"),
+            "{e}"
+        );
         assert!(e.contains("mass_kg") && e.contains("kind"), "{e}");
     }
 
     #[test]
     fn missing_key_is_named() {
         let s = set("plant_sim:\n  ros__parameters:\n    robot: {kind: nonlinear}\n");
-        let e = s.read::<Robot>("plant_sim", "robot").unwrap_err().to_string();
-        assert_eq!(e, "config/robot.yaml: parameter 'plant_sim.robot.mass_kg': missing (this key is required)");
+        let e = s
+            .read::<Robot>("plant_sim", "robot")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "config/robot.yaml: parameter 'plant_sim.robot.mass_kg': missing (this key is required)"
+        );
     }
 
     #[test]
     fn negative_mass_fails_validation() {
         let s = set("plant_sim:\n  ros__parameters:\n    robot: {mass_kg: -1.5}\n");
-        let e = s.read::<Robot>("plant_sim", "robot").unwrap_err().to_string();
-        assert_eq!(e, "config/robot.yaml: parameter 'plant_sim.robot.mass_kg': must be > 0 (got -1.5)");
+        let e = s
+            .read::<Robot>("plant_sim", "robot")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "config/robot.yaml: parameter 'plant_sim.robot.mass_kg': must be > 0 (got -1.5)"
+        );
     }
 
     #[test]
@@ -491,25 +578,42 @@ mod tests {
         let mut s = ParameterSet::new();
         for bad in [".nan", ".inf", "-.inf"] {
             let e = s
-                .load_str(&format!("plant_sim:\n  ros__parameters:\n    robot: {{mass_kg: {bad}}}\n"), "x.yaml")
+                .load_str(
+                    &format!("plant_sim:\n  ros__parameters:\n    robot: {{mass_kg: {bad}}}\n"),
+                    "x.yaml",
+                )
                 .unwrap_err()
                 .to_string();
-            assert!(e.starts_with("x.yaml: parameter 'plant_sim.robot.mass_kg': must be a finite number"), "{e}");
+            assert!(
+                e.starts_with(
+                    "x.yaml: parameter 'plant_sim.robot.mass_kg': must be a finite number"
+                ),
+                "{e}"
+            );
         }
     }
 
     #[test]
     fn unknown_variant_lists_allowed_values() {
         let s = set("plant_sim:\n  ros__parameters:\n    robot: {mass_kg: 1, kind: linear}\n");
-        let e = s.read::<Robot>("plant_sim", "robot").unwrap_err().to_string();
+        let e = s
+            .read::<Robot>("plant_sim", "robot")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("'plant_sim.robot.kind': unknown value 'linear'; allowed: `nonlinear` or `paper-linear`"), "{e}");
     }
 
     #[test]
     fn structure_errors_name_the_file() {
         let mut s = ParameterSet::new();
-        let e = s.load_str("plant_sim:\n  robot: 1\n", "y.yaml").unwrap_err().to_string();
-        assert!(e.starts_with("y.yaml: node 'plant_sim' must hold exactly one key"), "{e}");
+        let e = s
+            .load_str("plant_sim:\n  robot: 1\n", "y.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("y.yaml: node 'plant_sim' must hold exactly one key"),
+            "{e}"
+        );
         let e = s.load_str("[1, 2", "z.yaml").unwrap_err().to_string();
         assert!(e.starts_with("z.yaml: not valid YAML"), "{e}");
     }

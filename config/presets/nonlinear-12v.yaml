@@ -1,0 +1,49 @@
+# Preset `nonlinear-12v`: gains tuned for the Table-1 nonlinear plant (eq. 1-2, consistent form)
+# with a 12 V motor limit. The paper's Table 3 values do not fit this plant (its unstable pole
+# is at +13.8 rad/s, not +9.5, and the voltage reaches the tilt 21x more weakly than in eq. 5),
+# so every controller is retuned, and each closes an outer position loop: on this plant, once
+# the tilt is held, ẋ neither grows nor decays, so x only comes back if fed back.
+# Sign convention: nodes/plant_sim/src/conventions.rs.
+plant_sim:
+  ros__parameters:
+    model: nonlinear
+    voltage_saturation: true
+    voltage_limit_v: 12.0
+controller:
+  ros__parameters:
+    strategy: lqr
+    control_period_s: 0.001       # 1 kHz
+    voltage_limit_v: 12.0
+    pd:                           # the LQR's static gain split into tilt PD + position loop
+      kp: 111.4                   # V/rad
+      kd: 7.918                   # V·s/rad
+      ki: 0.0
+      position_loop:
+        kp_rad_per_m: -0.2839
+        kd_rad_s_per_m: -0.3154
+    lqr:
+      mode: weights
+      q_diagonal: [1000.0, 0.0, 15.0, 1.0]
+      r: 1.0
+      discrete: false
+      gain: [0.0, 0.0, 0.0, 0.0]  # unused in weights mode
+    smc:                          # surface roots −25, −12, −2 (s³ + 39 s² + 374 s + 600)
+      k1: 1.0
+      k2: 39.0
+      k3: 374.0
+      k4: 600.0
+      boundary_layer: 5.0
+      switching_gain: 307.0       # V/s
+      integral_limit_rad_s: 1.0
+      start_on_surface: true
+      position_loop:
+        kp_rad_per_m: -0.1
+        kd_rad_s_per_m: -0.15
+    flc:                          # PD-like symmetric rule table; Table 2 is the paper preset's
+      rules: symmetric
+      error_scale_per_rad: 3.0
+      error_rate_scale_per_rad_s: 0.2
+      output_scale_v: 19.6
+      position_loop:
+        kp_rad_per_m: -0.1
+        kd_rad_s_per_m: -0.27

@@ -1,0 +1,372 @@
+//! Metric tables of runs (markdown, CSV, JSON), beside the paper's Tables 4 and 5.
+
+use crate::metrics::{self, ResponseMetrics, ResponseOptions, StepInfoOptions};
+use crate::scenario::Run;
+use crate::setup::Setup;
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Output format of a metric table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    Markdown,
+    Csv,
+    Json,
+}
+
+/// One row of the paper's Tables 4–5, for PD, LQR, SMC, FLC.
+struct PaperRow {
+    metric: &'static str,
+    values: [f64; 4],
+}
+
+/// Table 4: linear distance position x (times in s, limits in cm).
+const PAPER_TABLE_4: [PaperRow; 5] = [
+    PaperRow {
+        metric: "rise time (s)",
+        values: [2.0, 0.2, 0.5, 0.5],
+    },
+    PaperRow {
+        metric: "settling time (s)",
+        values: [6.0, 2.0, 1.8, 1.2],
+    },
+    PaperRow {
+        metric: "steady-state error",
+        values: [0.0, 0.0, 0.0, 0.0],
+    },
+    PaperRow {
+        metric: "upper limit",
+        values: [1.52, 1.00, 0.27, 0.09],
+    },
+    PaperRow {
+        metric: "lower limit",
+        values: [0.00, -1.42, 0.00, 0.00],
+    },
+];
+
+/// Table 5: angular position θ (times in s, limits in rad; the paper's "cm" label is a typo).
+const PAPER_TABLE_5: [PaperRow; 5] = [
+    PaperRow {
+        metric: "rise time (s)",
+        values: [0.2, 0.1, 0.1, 0.1],
+    },
+    PaperRow {
+        metric: "settling time (s)",
+        values: [2.5, 1.5, 1.5, 1.25],
+    },
+    PaperRow {
+        metric: "steady-state error",
+        values: [0.0, 0.0, 0.0, 0.0],
+    },
+    PaperRow {
+        metric: "upper limit",
+        values: [0.98, 1.00, 0.14, 0.01],
+    },
+    PaperRow {
+        metric: "lower limit",
+        values: [-0.10, -1.00, 0.00, 0.00],
+    },
+];
+
+/// A signal as a human reads it: x in centimetres, θ in radians.
+#[derive(Clone, Copy)]
+struct Signal {
+    key: &'static str,
+    title: &'static str,
+    unit: &'static str,
+    /// Factor from SI to the displayed unit.
+    scale: f64,
+}
+
+const POSITION: Signal = Signal {
+    key: "x",
+    title: "linear distance position x",
+    unit: "cm",
+    scale: 100.0,
+};
+const TILT: Signal = Signal {
+    key: "theta",
+    title: "angular position θ",
+    unit: "rad",
+    scale: 1.0,
+};
+
+fn cell(value: Option<f64>) -> String {
+    match value {
+        // `+ 0.0` turns −0.0 into 0.0, and a value that rounds to zero prints without a sign
+        Some(v) if v.is_finite() => {
+            let text = format!("{:.3}", v + 0.0);
+            if text == "-0.000" {
+                "0.000".to_string()
+            } else {
+                text
+            }
+        }
+        Some(_) | None => "—".to_string(),
+    }
+}
+
+/// (metric name with unit, value in the display unit) for the rows of a table.
+fn rows(m: &ResponseMetrics, signal: Signal) -> Vec<(String, Option<f64>)> {
+    let u = signal.unit;
+    let s = signal.scale;
+    vec![
+        ("rise time (s)".into(), m.rise_time_s),
+        ("settling time (s)".into(), m.settling_time_s),
+        (
+            format!("steady-state error ({u})"),
+            Some(m.steady_state_error * s),
+        ),
+        (format!("upper limit ({u})"), Some(m.upper_limit * s)),
+        (format!("lower limit ({u})"), Some(m.lower_limit * s)),
+        (format!("peak deviation ({u})"), Some(m.peak_deviation * s)),
+        ("peak time (s)".into(), Some(m.peak_time_s)),
+        ("overshoot (%)".into(), Some(m.overshoot_percent)),
+        (format!("IAE ({u}·s)"), Some(m.iae * s)),
+        (format!("ISE ({u}²·s)"), Some(m.ise * s * s)),
+        (format!("ITAE ({u}·s²)"), Some(m.itae * s)),
+    ]
+}
+
+fn signal_metrics(run: &Run, signal: Signal) -> &ResponseMetrics {
+    if signal.key == "x" {
+        &run.metrics.position
+    } else {
+        &run.metrics.tilt
+    }
+}
+
+fn header(setup: &Setup) -> String {
+    format!(
+        "scenario `{}` ({}), plant `{}`, preset `{}`; times from the disturbance onset; settling band 2 % of the peak deviation",
+        setup.scenario,
+        setup.run.description,
+        setup.plant.model.name(),
+        setup.preset
+    )
+}
+
+fn markdown(setup: &Setup, runs: &[Run]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "{}\n", header(setup));
+    let comparison = runs.len() == 4 && runs.iter().all(|r| r.strategy.is_some());
+    for (signal, paper, number) in [(POSITION, &PAPER_TABLE_4, 4), (TILT, &PAPER_TABLE_5, 5)] {
+        if comparison {
+            let _ = writeln!(
+                out,
+                "Table {number} — {} (this run, paper's value in brackets)\n",
+                signal.title
+            );
+        } else {
+            let _ = writeln!(out, "{} ({})\n", signal.title, signal.unit);
+        }
+        let names: Vec<String> = runs.iter().map(|r| r.label().to_uppercase()).collect();
+        let _ = writeln!(out, "| metric | {} |", names.join(" | "));
+        let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
+        let per_run: Vec<Vec<(String, Option<f64>)>> = runs
+            .iter()
+            .map(|r| rows(signal_metrics(r, signal), signal))
+            .collect();
+        for (i, (name, _)) in per_run[0].iter().enumerate() {
+            let paper_row = paper.iter().find(|p| name.starts_with(p.metric));
+            let cells: Vec<String> = per_run
+                .iter()
+                .enumerate()
+                .map(|(j, r)| match (comparison, paper_row) {
+                    (true, Some(p)) => format!("{} ({})", cell(r[i].1), p.values[j]),
+                    _ => cell(r[i].1),
+                })
+                .collect();
+            let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(out, "control voltage\n");
+    let _ = writeln!(
+        out,
+        "| metric | {} |",
+        runs.iter()
+            .map(|r| r.label().to_uppercase())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
+    let peak: Vec<String> = runs
+        .iter()
+        .map(|r| cell(Some(r.metrics.voltage.peak_abs_voltage_v)))
+        .collect();
+    let saturated: Vec<String> = runs
+        .iter()
+        .map(|r| cell(Some(r.metrics.voltage.saturated_time_s)))
+        .collect();
+    let _ = writeln!(out, "| peak abs voltage (V) | {} |", peak.join(" | "));
+    let _ = writeln!(
+        out,
+        "| time in saturation (s) | {} |",
+        saturated.join(" | ")
+    );
+    out
+}
+
+fn csv(runs: &[Run]) -> String {
+    let mut out = String::from("controller,signal,metric,unit,value\n");
+    for run in runs {
+        for signal in [POSITION, TILT] {
+            let m = signal_metrics(run, signal);
+            let (u, u_s, u2_s, u_s2) = if signal.key == "x" {
+                ("m", "m*s", "m^2*s", "m*s^2")
+            } else {
+                ("rad", "rad*s", "rad^2*s", "rad*s^2")
+            };
+            let entries: [(&str, &str, Option<f64>); 11] = [
+                ("rise_time", "s", m.rise_time_s),
+                ("settling_time", "s", m.settling_time_s),
+                ("steady_state_error", u, Some(m.steady_state_error)),
+                ("upper_limit", u, Some(m.upper_limit)),
+                ("lower_limit", u, Some(m.lower_limit)),
+                ("peak_deviation", u, Some(m.peak_deviation)),
+                ("peak_time", "s", Some(m.peak_time_s)),
+                ("overshoot", "%", Some(m.overshoot_percent)),
+                ("iae", u_s, Some(m.iae)),
+                ("ise", u2_s, Some(m.ise)),
+                ("itae", u_s2, Some(m.itae)),
+            ];
+            for (name, unit, value) in entries {
+                let value = value.map(|v| v.to_string()).unwrap_or_default();
+                let _ = writeln!(out, "{},{},{name},{unit},{value}", run.label(), signal.key);
+            }
+        }
+        let v = &run.metrics.voltage;
+        let _ = writeln!(
+            out,
+            "{},voltage,peak_abs_voltage,V,{}",
+            run.label(),
+            v.peak_abs_voltage_v
+        );
+        let _ = writeln!(
+            out,
+            "{},voltage,time_in_saturation,s,{}",
+            run.label(),
+            v.saturated_time_s
+        );
+    }
+    out
+}
+
+fn json_report(setup: &Setup, runs: &[Run]) -> Result<String, String> {
+    let entries: Vec<serde_json::Value> = runs
+        .iter()
+        .map(|run| {
+            json!({
+                "controller": run.label(),
+                "plant": setup.plant.model.name(),
+                "preset": setup.preset,
+                "scenario": setup.scenario,
+                "disturbance_onset_s": run.disturbance_onset_s,
+                "signals": {
+                    "x": { "unit": "m", "metrics": run.metrics.position },
+                    "theta": { "unit": "rad", "metrics": run.metrics.tilt },
+                    "voltage": { "unit": "V", "metrics": run.metrics.voltage },
+                },
+            })
+        })
+        .collect();
+    serde_json::to_string_pretty(&entries).map_err(|e| e.to_string())
+}
+
+/// The metric table of `runs` in `format`.
+pub fn render(setup: &Setup, runs: &[Run], format: Format) -> Result<String, String> {
+    if runs.is_empty() {
+        return Err("no runs to report".into());
+    }
+    Ok(match format {
+        Format::Markdown => markdown(setup, runs),
+        Format::Csv => csv(runs),
+        Format::Json => json_report(setup, runs)? + "\n",
+    })
+}
+
+/// `dir/name.csv` → `dir/name-label.csv`.
+pub fn suffixed(path: &Path, label: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}-{label}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{label}"),
+    };
+    path.with_file_name(name)
+}
+
+/// Reads column `t` and column `signal` of a CSV text.
+pub fn read_columns(
+    text: &str,
+    origin: &str,
+    signal: &str,
+) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| format!("{origin}: empty file, expected a header"))?;
+    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    let find = |name: &str| {
+        columns.iter().position(|c| *c == name).ok_or_else(|| {
+            format!(
+                "{origin}: no column `{name}`; columns are: {}",
+                columns.join(", ")
+            )
+        })
+    };
+    let (t_col, y_col) = (find("t")?, find(signal)?);
+    let (mut t, mut y) = (Vec::new(), Vec::new());
+    for (index, line) in lines {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        for (col, out) in [(t_col, &mut t), (y_col, &mut y)] {
+            let text = fields.get(col).copied().unwrap_or("");
+            let value: f64 = text.parse().map_err(|_| {
+                format!(
+                    "{origin}:{}: `{}` is not a number: '{text}'",
+                    index + 1,
+                    columns[col]
+                )
+            })?;
+            out.push(value);
+        }
+    }
+    Ok((t, y))
+}
+
+/// `balancebot metrics`: the JSON of the step-response or disturbance-response metrics of one
+/// CSV column.
+pub fn csv_metrics(
+    text: &str,
+    origin: &str,
+    signal: &str,
+    step: bool,
+    yfinal: Option<f64>,
+    t0_s: f64,
+    reference: f64,
+) -> Result<String, String> {
+    let (t, y) = read_columns(text, origin, signal)?;
+    let fail = |e: metrics::MetricsError| format!("{origin}: column `{signal}`: {e}");
+    let value = if step {
+        let options = StepInfoOptions {
+            final_value: yfinal,
+            ..StepInfoOptions::default()
+        };
+        serde_json::to_string(&metrics::step_info(&t, &y, &options).map_err(fail)?)
+    } else {
+        let options = ResponseOptions {
+            t0_s,
+            reference,
+            ..ResponseOptions::default()
+        };
+        serde_json::to_string(&metrics::response_metrics(&t, &y, &options).map_err(fail)?)
+    };
+    value.map_err(|e| e.to_string())
+}

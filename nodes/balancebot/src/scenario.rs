@@ -1,0 +1,107 @@
+//! One configured run: builds plant, controller and disturbance from a [`Setup`], runs them in
+//! lockstep and measures the response.
+
+use crate::metrics::{self, ResponseMetrics, ResponseOptions, VoltageMetrics};
+use crate::model;
+use crate::runner::{self, Trajectory};
+use crate::setup::Setup;
+use controller::config::{self as controller_config, Strategy};
+use disturbance::{Disturbance, ProfileKind};
+use plant_sim::simulator::Simulator;
+use serde::Serialize;
+
+/// Metrics of the three signals the paper's tables talk about.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// Tilt θ, rad, reference 0.
+    pub tilt: ResponseMetrics,
+    /// Position x, m, reference 0.
+    pub position: ResponseMetrics,
+    /// Applied motor voltage.
+    pub voltage: VoltageMetrics,
+}
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// `None` for an open-loop run.
+    pub strategy: Option<Strategy>,
+    pub trajectory: Trajectory,
+    /// When the disturbance starts (metrics are measured from here), s.
+    pub disturbance_onset_s: f64,
+    pub metrics: RunMetrics,
+}
+
+impl Run {
+    /// `pd`, `lqr`, `smc`, `flc` or `open-loop`.
+    pub fn label(&self) -> &'static str {
+        self.strategy.map(Strategy::name).unwrap_or("open-loop")
+    }
+}
+
+/// The disturbance of the setup, built, and its onset time.
+pub fn disturbance(setup: &Setup) -> Result<(Option<Disturbance>, f64), String> {
+    match &setup.disturbance {
+        Some(config) if config.profile != ProfileKind::None => {
+            let built = config.build().map_err(|e| format!("disturbance: {e}"))?;
+            Ok((Some(built), config.start_s.unwrap_or(0.0)))
+        }
+        _ => Ok((None, 0.0)),
+    }
+}
+
+/// Runs `setup` with `strategy` (or open loop on `inputs` when `strategy` is `None`).
+pub fn execute(
+    setup: &Setup,
+    strategy: Option<Strategy>,
+    inputs: Option<&[(f64, f64)]>,
+) -> Result<Run, String> {
+    let mut simulator =
+        Simulator::from_config(&setup.plant).map_err(|e| format!("plant_sim: {e}"))?;
+    let (disturbance, onset_s) = disturbance(setup)?;
+    let trajectory = match (strategy, inputs) {
+        (Some(strategy), _) => {
+            let model = model::linear_model(setup)?;
+            let mut controller = controller_config::build(strategy, &setup.controller, &model)
+                .map_err(|e| format!("controller: {e}"))?;
+            runner::run_closed_loop(
+                &mut simulator,
+                controller.as_mut(),
+                disturbance.as_ref(),
+                setup.controller.control_period_s,
+                setup.run.duration_s,
+            )
+        }
+        (None, Some(inputs)) => runner::run_open_loop(&mut simulator, inputs, disturbance.as_ref()),
+        (None, None) => return Err("an open-loop run needs an input table".into()),
+    };
+    let metrics = measure(&trajectory, onset_s, setup.plant.voltage_limit())?;
+    Ok(Run {
+        strategy,
+        trajectory,
+        disturbance_onset_s: onset_s,
+        metrics,
+    })
+}
+
+/// Metrics of θ, x and V of a trajectory, measured from `onset_s`.
+pub fn measure(
+    trajectory: &Trajectory,
+    onset_s: f64,
+    voltage_limit_v: Option<f64>,
+) -> Result<RunMetrics, String> {
+    let t = trajectory.times_s();
+    let options = ResponseOptions {
+        t0_s: onset_s,
+        ..ResponseOptions::default()
+    };
+    let fail = |signal: &str, e: metrics::MetricsError| format!("metrics of {signal}: {e}");
+    Ok(RunMetrics {
+        tilt: metrics::response_metrics(&t, &trajectory.tilts_rad(), &options)
+            .map_err(|e| fail("theta", e))?,
+        position: metrics::response_metrics(&t, &trajectory.positions_m(), &options)
+            .map_err(|e| fail("x", e))?,
+        voltage: metrics::voltage_metrics(&t, &trajectory.applied_voltages_v(), voltage_limit_v)
+            .map_err(|e| fail("voltage", e))?,
+    })
+}

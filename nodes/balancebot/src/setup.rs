@@ -1,0 +1,192 @@
+//! Assembles a run's configuration from the built-in parameter files, the user's files and
+//! `--param` overrides, in ROS 2's order: later files and overrides win, key by key.
+
+use controller::config::ControllerConfig;
+use disturbance::DisturbanceConfig;
+use params::{ConfigError, ParamError, ParameterSet, Validate};
+use plant_sim::params::{PlantConfig, PlantModel};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Node names of the sections in the parameter files.
+pub const PLANT_NODE: &str = "plant_sim";
+pub const CONTROLLER_NODE: &str = "controller";
+pub const DISTURBANCE_NODE: &str = "disturbance";
+/// The run itself (duration, name): read by `balancebot sim` and the launcher.
+pub const RUN_NODE: &str = "balancebot";
+
+/// A parameter file shipped in `config/` and compiled into the binary, so the CLI works from
+/// any directory.
+pub struct BuiltinFile {
+    pub name: &'static str,
+    pub path: &'static str,
+    pub text: &'static str,
+}
+
+macro_rules! builtin {
+    ($name:literal, $path:literal) => {
+        BuiltinFile {
+            name: $name,
+            path: $path,
+            text: include_str!(concat!("../../../", $path)),
+        }
+    };
+}
+
+/// Table 1 and the plant defaults; loaded first.
+pub const ROBOT: BuiltinFile = builtin!("robot", "config/robot.yaml");
+
+/// Controller (and plant) presets: `paper` is Table 3 on the paper's eq. 5 plant, `nonlinear-12v`
+/// is tuned for the Table-1 nonlinear plant with a 12 V motor limit.
+pub const PRESETS: &[BuiltinFile] = &[
+    builtin!("paper", "config/presets/paper.yaml"),
+    builtin!("nonlinear-12v", "config/presets/nonlinear-12v.yaml"),
+];
+
+/// Scenarios: initial condition, disturbance and duration.
+pub const SCENARIOS: &[BuiltinFile] = &[
+    builtin!("paper-impulse", "config/scenarios/paper-impulse.yaml"),
+    builtin!("initial-tilt", "config/scenarios/initial-tilt.yaml"),
+    builtin!("quiet", "config/scenarios/quiet.yaml"),
+];
+
+/// The preset meant for a plant model.
+pub fn default_preset(model: PlantModel) -> &'static str {
+    match model {
+        PlantModel::PaperLinear => "paper",
+        PlantModel::Nonlinear => "nonlinear-12v",
+    }
+}
+
+/// The `balancebot` section: what the run itself needs.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Simulated duration, seconds.
+    pub duration_s: f64,
+    /// A line saying what the scenario is.
+    #[serde(default)]
+    pub description: String,
+}
+
+impl Validate for RunConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        params::require_positive("duration_s", self.duration_s)
+    }
+}
+
+/// Everything a run needs, parsed and validated.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    pub preset: String,
+    pub scenario: String,
+    pub parameters: ParameterSet,
+    pub plant: PlantConfig,
+    pub controller: ControllerConfig,
+    pub disturbance: Option<DisturbanceConfig>,
+    pub run: RunConfig,
+}
+
+/// What the user chose on the command line.
+#[derive(Clone, Debug, Default)]
+pub struct Choices {
+    /// `--plant`; picks the preset meant for it unless `preset` is given.
+    pub plant: Option<PlantModel>,
+    /// `--preset NAME|FILE`.
+    pub preset: Option<String>,
+    /// `--scenario NAME|FILE`.
+    pub scenario: Option<String>,
+    /// `--params-file FILE`, in order.
+    pub params_files: Vec<PathBuf>,
+    /// `--param NODE.KEY:=VALUE`, in order.
+    pub overrides: Vec<String>,
+}
+
+fn load_named(
+    set: &mut ParameterSet,
+    what: &str,
+    name: &str,
+    table: &[BuiltinFile],
+) -> Result<String, ConfigError> {
+    if let Some(file) = table.iter().find(|f| f.name == name) {
+        set.load_str(file.text, &format!("{} (built in)", file.path))?;
+        return Ok(file.name.to_string());
+    }
+    let path = Path::new(name);
+    if path.exists() {
+        set.load_file(path)?;
+        return Ok(name.to_string());
+    }
+    let known: Vec<&str> = table.iter().map(|f| f.name).collect();
+    Err(ConfigError::new(format!(
+        "unknown {what} '{name}': not a built-in {what} ({}) nor an existing file",
+        known.join(", ")
+    )))
+}
+
+/// Splits `NODE.KEY:=VALUE` (ROS 2's `-p KEY:=VALUE`, with the node named first).
+fn parse_override(text: &str) -> Result<(&str, &str, &str), ConfigError> {
+    let bad = || {
+        ConfigError::new(format!(
+            "--param '{text}': expected NODE.KEY:=VALUE, e.g. controller.pd.kp:=3.0"
+        ))
+    };
+    let (path, value) = text.split_once(":=").ok_or_else(bad)?;
+    let (node, key) = path.split_once('.').ok_or_else(bad)?;
+    if node.is_empty() || key.is_empty() {
+        return Err(bad());
+    }
+    Ok((node, key, value))
+}
+
+/// Loads and validates the configuration for `choices`.
+pub fn load(choices: &Choices) -> Result<Setup, ConfigError> {
+    let mut set = ParameterSet::new();
+    set.load_str(ROBOT.text, &format!("{} (built in)", ROBOT.path))?;
+    let preset_name = match (&choices.preset, choices.plant) {
+        (Some(p), _) => p.clone(),
+        (None, Some(model)) => default_preset(model).to_string(),
+        (None, None) => default_preset(PlantModel::Nonlinear).to_string(),
+    };
+    let preset = load_named(&mut set, "preset", &preset_name, PRESETS)?;
+    let scenario_name = choices
+        .scenario
+        .clone()
+        .unwrap_or_else(|| "paper-impulse".to_string());
+    let scenario = load_named(&mut set, "scenario", &scenario_name, SCENARIOS)?;
+    for file in &choices.params_files {
+        set.load_file(file)?;
+    }
+    if let Some(model) = choices.plant {
+        set.set_override(PLANT_NODE, "model", model_name(model))?;
+    }
+    for text in &choices.overrides {
+        let (node, key, value) = parse_override(text)?;
+        set.set_override(node, key, value)?;
+    }
+    let plant: PlantConfig = set.read(PLANT_NODE, "")?;
+    let controller: ControllerConfig = set.read(CONTROLLER_NODE, "")?;
+    let disturbance = if set.has(DISTURBANCE_NODE, "") {
+        Some(set.read::<DisturbanceConfig>(DISTURBANCE_NODE, "")?)
+    } else {
+        None
+    };
+    let run: RunConfig = set.read(RUN_NODE, "")?;
+    Ok(Setup {
+        preset,
+        scenario,
+        parameters: set,
+        plant,
+        controller,
+        disturbance,
+        run,
+    })
+}
+
+/// The parameter-file spelling of a plant model.
+pub fn model_name(model: PlantModel) -> &'static str {
+    match model {
+        PlantModel::Nonlinear => "nonlinear",
+        PlantModel::PaperLinear => "paper-linear",
+    }
+}

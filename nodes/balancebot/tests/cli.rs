@@ -1,0 +1,213 @@
+//! The `balancebot` binary as a user runs it: bad configuration gives one line naming the file,
+//! the key and what is allowed, with a non-zero exit; good runs are reproducible byte for byte.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn balancebot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_balancebot"))
+        .args(args)
+        .output()
+        .expect("balancebot starts")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("balancebot-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs a failing command and returns its single stderr line.
+fn one_line_error(args: &[&str]) -> String {
+    let out = balancebot(args);
+    assert!(!out.status.success(), "{args:?} should fail");
+    assert_eq!(out.status.code(), Some(1), "{args:?}: exit code");
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(
+        stderr.lines().count(),
+        1,
+        "{args:?}: expected one line, got:\n{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr.trim_end().to_string()
+}
+
+#[test]
+fn unknown_key_names_file_key_and_allowed_keys() {
+    let dir = scratch("unknown-key");
+    let file = write(
+        &dir,
+        "gains.yaml",
+        "controller:\n  ros__parameters:\n    pd:\n      kpp: 3.0\n",
+    );
+    let file_text = file.to_str().unwrap();
+    let e = one_line_error(&["sim", "--controller", "pd", "--params-file", file_text]);
+    assert!(
+        e.starts_with(&format!(
+            "balancebot: {file_text}: parameter 'controller.pd.kpp': unknown key"
+        )),
+        "{e}"
+    );
+    for allowed in ["`kp`", "`kd`", "`ki`", "`position_loop`"] {
+        assert!(e.contains(allowed), "{e}");
+    }
+}
+
+#[test]
+fn missing_gain_is_named_with_the_preset_file() {
+    let dir = scratch("missing-gain");
+    let preset = include_str!("../../../config/presets/paper.yaml").replace("      kp: 2.80", "");
+    assert!(!preset.contains("kp: 2.80"));
+    let file = write(&dir, "preset.yaml", &preset);
+    let file_text = file.to_str().unwrap();
+    let e = one_line_error(&["sim", "--preset", file_text]);
+    assert_eq!(
+        e,
+        format!(
+            "balancebot: {file_text}: parameter 'controller.pd.kp': missing (this key is required)"
+        )
+    );
+}
+
+#[test]
+fn negative_mass_is_rejected_with_its_range() {
+    let dir = scratch("negative-mass");
+    let file = write(
+        &dir,
+        "robot.yaml",
+        "plant_sim:\n  ros__parameters:\n    robot:\n      pendulum_mass_kg: -1.5\n",
+    );
+    let file_text = file.to_str().unwrap();
+    let e = one_line_error(&["model", "--params-file", file_text]);
+    assert_eq!(
+        e,
+        format!(
+            "balancebot: {file_text}: parameter 'plant_sim.robot.pendulum_mass_kg': must be > 0 (got -1.5)"
+        )
+    );
+    let e = one_line_error(&["model", "--param", "plant_sim.robot.pendulum_mass_kg:=-2"]);
+    assert_eq!(
+        e,
+        "balancebot: command line: parameter 'plant_sim.robot.pendulum_mass_kg': must be > 0 (got -2)"
+    );
+}
+
+#[test]
+fn non_finite_number_is_rejected() {
+    let dir = scratch("non-finite");
+    for bad in [".nan", ".inf", "-.inf"] {
+        let file = write(
+            &dir,
+            "gains.yaml",
+            &format!("controller:\n  ros__parameters:\n    smc:\n      k2: {bad}\n"),
+        );
+        let file_text = file.to_str().unwrap();
+        let e = one_line_error(&["sim", "--params-file", file_text]);
+        assert!(
+            e.starts_with(&format!(
+                "balancebot: {file_text}: parameter 'controller.smc.k2': must be a finite number"
+            )),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn unknown_controller_lists_the_allowed_ones() {
+    let dir = scratch("unknown-controller");
+    let file = write(
+        &dir,
+        "strategy.yaml",
+        "controller:\n  ros__parameters:\n    strategy: mpc\n",
+    );
+    let file_text = file.to_str().unwrap();
+    let e = one_line_error(&["model", "--params-file", file_text]);
+    assert_eq!(
+        e,
+        format!(
+            "balancebot: {file_text}: parameter 'controller.strategy': unknown value 'mpc'; allowed: `pd`, `lqr`, `smc`, `flc`"
+        )
+    );
+    // on the command line, clap names the option and the allowed values
+    let out = balancebot(&["sim", "--controller", "mpc"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        stderr.contains("invalid value 'mpc' for '--controller"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("pd, lqr, smc, flc, all, open-loop"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn unknown_preset_and_bad_override_syntax() {
+    let e = one_line_error(&["sim", "--preset", "fastest"]);
+    assert!(
+        e.contains("unknown preset 'fastest'") && e.contains("paper, nonlinear-12v"),
+        "{e}"
+    );
+    let e = one_line_error(&["sim", "--param", "kp=3"]);
+    assert!(e.contains("expected NODE.KEY:=VALUE"), "{e}");
+}
+
+#[test]
+fn bad_open_loop_input_is_named() {
+    let dir = scratch("open-loop");
+    let file = write(&dir, "in.csv", "t,voltage\n0,1\n0.001,nan\n");
+    let file_text = file.to_str().unwrap();
+    let e = one_line_error(&["sim", "--controller", "open-loop", "--input-csv", file_text]);
+    assert_eq!(
+        e,
+        format!("balancebot: {file_text}:3: `voltage` must be finite (got nan)")
+    );
+    let file = write(&dir, "cols.csv", "time,volts\n0,1\n");
+    let e = one_line_error(&[
+        "sim",
+        "--controller",
+        "open-loop",
+        "--input-csv",
+        file.to_str().unwrap(),
+    ]);
+    assert!(e.contains("no column `t`"), "{e}");
+}
+
+#[test]
+fn runs_are_reproducible_byte_for_byte() {
+    let dir = scratch("repro");
+    let mut outputs = Vec::new();
+    for i in 0..2 {
+        let csv = dir.join(format!("run{i}.csv"));
+        let out = balancebot(&[
+            "sim",
+            "--controller",
+            "smc",
+            "--plant",
+            "nonlinear",
+            "--output-csv",
+            csv.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        outputs.push((out.stdout, std::fs::read(&csv).unwrap()));
+    }
+    assert_eq!(outputs[0], outputs[1]);
+    let csv = String::from_utf8(outputs[0].1.clone()).unwrap();
+    assert!(csv.starts_with("t,x,x_dot,theta,theta_dot,voltage\n"));
+    assert_eq!(
+        csv.lines().count(),
+        1 + 10_001,
+        "10 s at 1 kHz, both ends included"
+    );
+}

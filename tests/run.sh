@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# balancebot's test command (README, `.ci/run`): code hygiene, the Rust test suites, then the
+# interop checks against independent references (python-control, scipy) in a virtual
+# environment that this script creates. Works from a fresh clone; needs cargo and python3.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "formatting"
+cargo fmt --all -- --check
+
+step "lints"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+# One release build serves the Rust tests and the binary the Python checks drive.
+step "Rust tests (release profile)"
+cargo test --workspace --release --locked
+
+step "balancebot binary"
+cargo build --release --locked -p balancebot
+
+step "Python reference environment (.venv)"
+if [ ! -x .venv/bin/python ]; then
+    python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+
+step "interop checks against python-control and scipy"
+BALANCEBOT_BIN="$PWD/target/release/balancebot" .venv/bin/python -m pytest tests/python -q
