@@ -2,33 +2,18 @@
 //! for each controller, as whole runs per second on one thread.
 //!
 //! `cargo bench -p balancebot --bench paper_scenario [-- --runs N]`. Each figure is the median
-//! of N timed runs (after warm-up runs), with the minimum and maximum beside it. The `plant
-//! only` row runs the same loop with a controller that always returns 0 V: the bound that the
-//! plant integration alone sets. Controllers are designed once (LQR solve, FLC lookup surface)
-//! and reset before each run.
+//! of N timed runs (after warm-up runs), with the minimum and maximum beside it. Controllers are
+//! designed once (LQR solve, FLC lookup surface) and reset before each run. The LQR costs four
+//! multiplications per period, so its row is close to the bound the plant integration sets.
 
 use balancebot::runner;
 use balancebot::scenario;
 use balancebot::setup::{self, Choices};
 use controller::config::Strategy;
-use controller::{ControlOutput, Controller};
-use plant_sim::State;
 use plant_sim::params::PlantModel;
 use plant_sim::simulator::Simulator;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-
-struct Zero;
-
-impl Controller for Zero {
-    fn name(&self) -> &'static str {
-        "zero"
-    }
-    fn update(&mut self, _state: &State, _period_s: f64) -> ControlOutput {
-        ControlOutput::default()
-    }
-    fn reset(&mut self) {}
-}
 
 fn median(mut samples: Vec<Duration>) -> (Duration, Duration, Duration) {
     samples.sort();
@@ -89,18 +74,6 @@ fn main() {
             1.0 / med.as_secs_f64()
         );
     };
-    let timing = time_runs(runs, || {
-        let mut simulator = Simulator::from_config(&setup.plant).expect("plant");
-        let trajectory = runner::run_closed_loop(
-            &mut simulator,
-            &mut Zero,
-            disturbance.as_ref(),
-            period_s,
-            duration_s,
-        );
-        trajectory.samples.len()
-    });
-    report("plant only (0 V)", timing);
     for strategy in Strategy::ALL {
         // Built once and reset per run: a batch of runs designs the controller (LQR solve, FLC
         // lookup surface) once, and the figure is about running the scenario.

@@ -211,3 +211,80 @@ fn runs_are_reproducible_byte_for_byte() {
         "10 s at 1 kHz, both ends included"
     );
 }
+
+/// `balancebot model --json` reproduces the eigenvalues that model-notes.md lists for both
+/// plants, to 1e-4.
+#[test]
+fn model_json_reproduces_the_eigenvalues_of_the_model_notes() {
+    let cases: [(&str, [f64; 4]); 2] = [
+        ("nonlinear", [-11.03238, -5.89442, 0.0, 13.83544]),
+        ("paper-linear", [-8.14503, -3.97478, 0.0, 9.48981]),
+    ];
+    for (plant, expected) in cases {
+        let out = balancebot(&["model", "--plant", plant, "--json"]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let mut found: Vec<(f64, f64)> = json["eigenvalues"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| (c["re"].as_f64().unwrap(), c["im"].as_f64().unwrap()))
+            .collect();
+        found.sort_by(|a, b| a.0.total_cmp(&b.0));
+        assert_eq!(found.len(), 4, "{plant}");
+        for ((re, im), want) in found.iter().zip(expected) {
+            assert!(
+                (re - want).abs() < 1e-4 && im.abs() < 1e-9,
+                "{plant}: eigenvalue {re}+{im}j, expected {want}"
+            );
+        }
+        assert_eq!(json["controllability"]["rank"], 4, "{plant}");
+        // the paper's eq. 5 is shown beside the derived model, with its own eigenvalues
+        let paper: Vec<f64> = json["paper"]["eigenvalues"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["re"].as_f64().unwrap())
+            .collect();
+        assert!(
+            paper.iter().any(|re| (re - 9.48981).abs() < 1e-4),
+            "{paper:?}"
+        );
+    }
+}
+
+#[test]
+fn flc_surface_exports_csv_and_svg() {
+    let dir = scratch("surface");
+    let (csv, svg) = (dir.join("s.csv"), dir.join("s.svg"));
+    let out = balancebot(&[
+        "flc-surface",
+        "--plant",
+        "paper-linear",
+        "--grid",
+        "11",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(csv).unwrap();
+    assert!(csv.starts_with("error,d_error,output_v\n"), "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 11 * 11);
+    let svg = std::fs::read_to_string(svg).unwrap();
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "{}",
+        &svg[..40]
+    );
+    assert!(svg.trim_end().ends_with("</svg>"));
+}
