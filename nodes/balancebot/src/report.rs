@@ -300,47 +300,6 @@ pub fn suffixed(path: &Path, label: &str) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Reads column `t` and column `signal` of a CSV text.
-pub fn read_columns(
-    text: &str,
-    origin: &str,
-    signal: &str,
-) -> Result<(Vec<f64>, Vec<f64>), String> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| format!("{origin}: empty file, expected a header"))?;
-    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| {
-        columns.iter().position(|c| *c == name).ok_or_else(|| {
-            format!(
-                "{origin}: no column `{name}`; columns are: {}",
-                columns.join(", ")
-            )
-        })
-    };
-    let (t_col, y_col) = (find("t")?, find(signal)?);
-    let (mut t, mut y) = (Vec::new(), Vec::new());
-    for (index, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        for (col, out) in [(t_col, &mut t), (y_col, &mut y)] {
-            let text = fields.get(col).copied().unwrap_or("");
-            let value: f64 = text.parse().map_err(|_| {
-                format!(
-                    "{origin}:{}: `{}` is not a number: '{text}'",
-                    index + 1,
-                    columns[col]
-                )
-            })?;
-            out.push(value);
-        }
-    }
-    Ok((t, y))
-}
-
 /// `balancebot metrics`: the JSON of the step-response or disturbance-response metrics of one
 /// CSV column.
 pub fn csv_metrics(
@@ -352,7 +311,9 @@ pub fn csv_metrics(
     t0_s: f64,
     reference: f64,
 ) -> Result<String, String> {
-    let (t, y) = read_columns(text, origin, signal)?;
+    let mut columns = crate::runner::read_csv_columns(text, origin, &["t", signal])?;
+    let y = columns.pop().unwrap_or_default();
+    let t = columns.pop().unwrap_or_default();
     let fail = |e: metrics::MetricsError| format!("{origin}: column `{signal}`: {e}");
     let value = if step {
         let options = StepInfoOptions {

@@ -172,56 +172,72 @@ fn sample_disturbance(disturbance: Option<&Disturbance>, time_s: f64) -> (f64, I
     }
 }
 
-/// Reads an open-loop input table: CSV with a header naming columns `t` and `voltage`
-/// (other columns ignored), times strictly increasing and finite.
-pub fn parse_input_csv(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, String> {
+/// Reads the named columns of a CSV text with a header row (other columns ignored). Every
+/// value must be a finite number; errors name the file, the line and the column.
+pub fn read_csv_columns(text: &str, origin: &str, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
     let mut lines = text
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| format!("{origin}: empty file, expected a header `t,voltage`"))?;
+    let (_, header) = lines.next().ok_or_else(|| {
+        format!(
+            "{origin}: empty file, expected a header naming the columns {}",
+            names.join(",")
+        )
+    })?;
     let columns: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| {
-        columns
-            .iter()
-            .position(|c| *c == name)
-            .ok_or_else(|| format!("{origin}: header has no column `{name}` (found: {header})"))
-    };
-    let (t_col, v_col) = (find("t")?, find("voltage")?);
-    let mut rows: Vec<(f64, f64)> = Vec::new();
+    let indices = names
+        .iter()
+        .map(|name| {
+            columns.iter().position(|c| c == name).ok_or_else(|| {
+                format!(
+                    "{origin}: header has no column `{name}` (columns: {})",
+                    columns.join(", ")
+                )
+            })
+        })
+        .collect::<Result<Vec<usize>, String>>()?;
+    let mut values = vec![Vec::new(); names.len()];
     for (index, line) in lines {
         let line_no = index + 1;
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let number = |col: usize, name: &str| -> Result<f64, String> {
+        for ((&col, name), out) in indices.iter().zip(names).zip(values.iter_mut()) {
             let text = fields
                 .get(col)
                 .ok_or_else(|| format!("{origin}:{line_no}: missing column `{name}`"))?;
             let value: f64 = text
                 .parse()
                 .map_err(|_| format!("{origin}:{line_no}: `{name}` is not a number: '{text}'"))?;
-            if value.is_finite() {
-                Ok(value)
-            } else {
-                Err(format!(
+            if !value.is_finite() {
+                return Err(format!(
                     "{origin}:{line_no}: `{name}` must be finite (got {text})"
-                ))
+                ));
             }
-        };
-        let row = (number(t_col, "t")?, number(v_col, "voltage")?);
-        if let Some(&(previous, _)) = rows.last()
-            && row.0 <= previous
-        {
-            return Err(format!(
-                "{origin}:{line_no}: `t` must increase (got {} after {previous})",
-                row.0
-            ));
+            out.push(value);
         }
-        rows.push(row);
     }
+    Ok(values)
+}
+
+/// Reads an open-loop input table: CSV with a header naming columns `t` and `voltage`
+/// (other columns ignored), times strictly increasing and finite.
+pub fn parse_input_csv(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, String> {
+    let columns = read_csv_columns(text, origin, &["t", "voltage"])?;
+    let rows: Vec<(f64, f64)> = columns[0]
+        .iter()
+        .copied()
+        .zip(columns[1].iter().copied())
+        .collect();
     if rows.is_empty() {
         return Err(format!("{origin}: no data rows"));
+    }
+    if let Some(k) = rows.windows(2).position(|w| w[1].0 <= w[0].0) {
+        return Err(format!(
+            "{origin}: `t` must increase (got {} after {} in data row {})",
+            rows[k + 1].0,
+            rows[k].0,
+            k + 2
+        ));
     }
     Ok(rows)
 }

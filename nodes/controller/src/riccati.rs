@@ -192,19 +192,7 @@ pub fn solve_care(
             "A − BK has an eigenvalue with real part {worst:e}"
         )));
     }
-    check_solution_psd(&best)?;
-    if best_rel.is_nan() || best_rel > ACCEPT_RELATIVE_RESIDUAL {
-        return Err(RiccatiError::NotConverged {
-            iterations: SIGN_MAX_ITERATIONS,
-            relative_residual: best_rel,
-        });
-    }
-    Ok(RiccatiSolution {
-        p: best,
-        k,
-        residual: best_res,
-        relative_residual: best_rel,
-    })
+    accept(best, k, best_res, best_rel, SIGN_MAX_ITERATIONS)
 }
 
 /// Solves the discrete algebraic Riccati equation
@@ -305,18 +293,29 @@ pub fn solve_dare(
             "A − BK has spectral radius {radius}"
         )));
     }
-    check_solution_psd(&best)?;
-    if best_rel.is_nan() || best_rel > ACCEPT_RELATIVE_RESIDUAL {
+    accept(best, k, best_res, best_rel, SDA_MAX_ITERATIONS)
+}
+
+/// The last checks shared by both solvers: `P` positive semidefinite and the residual small.
+fn accept(
+    p: DMatrix<f64>,
+    k: DMatrix<f64>,
+    residual: f64,
+    relative_residual: f64,
+    iterations: usize,
+) -> Result<RiccatiSolution, RiccatiError> {
+    check_solution_psd(&p)?;
+    if relative_residual.is_nan() || relative_residual > ACCEPT_RELATIVE_RESIDUAL {
         return Err(RiccatiError::NotConverged {
-            iterations: SDA_MAX_ITERATIONS,
-            relative_residual: best_rel,
+            iterations,
+            relative_residual,
         });
     }
     Ok(RiccatiSolution {
-        p: best,
+        p,
         k,
-        residual: best_res,
-        relative_residual: best_rel,
+        residual,
+        relative_residual,
     })
 }
 
