@@ -277,6 +277,25 @@ impl ParameterSet {
         Ok(value)
     }
 
+    /// The merged parameters of `node` (wildcard section, then its own) as one ROS 2 parameter
+    /// file holding a single section for it: what a launcher hands a node process as
+    /// `--params-file`, so the node sees exactly the configuration the launcher resolved.
+    pub fn to_params_file(&self, node: &str) -> String {
+        let mut tree = Mapping::new();
+        for (key, entry) in self.merged(node) {
+            insert_dotted(&mut tree, &key, entry.value);
+        }
+        let mut section = Mapping::new();
+        section.insert(
+            Value::String("ros__parameters".into()),
+            Value::Mapping(tree),
+        );
+        let mut root = Mapping::new();
+        root.insert(Value::String(selector(node)), Value::Mapping(section));
+        // a mapping of strings, numbers, booleans and sequences always serialises
+        serde_yaml_ng::to_string(&Value::Mapping(root)).unwrap_or_default()
+    }
+
     fn merged(&self, node: &str) -> BTreeMap<String, Entry> {
         let mut merged = BTreeMap::new();
         for sel in [WILDCARD.to_string(), selector(node)] {
@@ -601,6 +620,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("'plant_sim.robot.kind': unknown value 'linear'; allowed: `nonlinear` or `paper-linear`"), "{e}");
+    }
+
+    #[test]
+    fn params_file_dump_reads_back_the_same_values() {
+        let mut s = set(
+            "/**:\n  ros__parameters:\n    robot: {mass_kg: 1.5}\nplant_sim:\n  ros__parameters:\n    robot:\n      kind: paper-linear\n",
+        );
+        s.set_override("plant_sim", "robot.mass_kg", "2.25")
+            .unwrap();
+        let text = s.to_params_file("/plant_sim");
+        let mut back = ParameterSet::new();
+        back.load_str(&text, "dump.yaml").unwrap();
+        let r: Robot = back.read("plant_sim", "robot").unwrap();
+        assert_eq!((r.mass_kg, r.kind), (2.25, Kind::PaperLinear));
+        assert!(
+            text.starts_with("plant_sim:\n  ros__parameters:\n"),
+            "{text}"
+        );
     }
 
     #[test]
