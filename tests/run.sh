@@ -17,8 +17,8 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 step "Rust tests (release profile)"
 cargo test --workspace --release --locked
 
-step "balancebot binary"
-cargo build --release --locked -p balancebot
+step "binaries (balancebot CLI, node and test binaries)"
+cargo build --release --locked -p balancebot -p rosnode --bins
 
 step "Python reference environment (.venv)"
 if [ ! -x .venv/bin/python ]; then
@@ -26,5 +26,6 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-step "interop checks against python-control and scipy"
-BALANCEBOT_BIN="$PWD/target/release/balancebot" .venv/bin/python -m pytest tests/python -q
+step "interop checks against python-control, scipy and Cyclone DDS"
+BALANCEBOT_BIN="$PWD/target/release/balancebot" ROSNODE_BIN_DIR="$PWD/target/release" \
+    .venv/bin/python -m pytest tests/python -q

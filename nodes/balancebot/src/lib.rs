@@ -2,6 +2,8 @@
 //! runner, response metrics, model analysis and reports. No DDS here: tests and batch runs
 //! drive it directly.
 
+pub mod analyze;
+pub mod bag_record;
 pub mod metrics;
 pub mod model;
 pub mod report;

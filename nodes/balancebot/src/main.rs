@@ -56,6 +56,49 @@ enum Command {
         /// Output format of the metric table.
         #[arg(long, value_enum, default_value = "markdown")]
         format: report::Format,
+        /// Also record the run as a rosbag2 bag folder DIR (/state, /voltage_command,
+        /// /disturbance, sim-time log times). With `--controller all`, one bag per controller:
+        /// DIR with `-pd`, `-lqr`, … appended.
+        #[arg(long, value_name = "DIR")]
+        bag: Option<PathBuf>,
+    },
+    /// Response metrics of θ(t), x(t) and V(t) recorded in rosbag2 bags (folders or .mcap files,
+    /// written by balancebot or by `ros2 bag record`).
+    Analyze {
+        /// Bag folders or .mcap files.
+        #[arg(required = true, value_name = "BAG")]
+        bags: Vec<PathBuf>,
+        /// Tilt signal as TOPIC:FIELD; `pitch` takes the pitch of an Imu's orientation
+        /// (e.g. `/imu:pitch`).
+        #[arg(long, default_value = "/state:tilt", value_name = "TOPIC:FIELD")]
+        theta: String,
+        /// Position signal as TOPIC:FIELD.
+        #[arg(long, default_value = "/state:position", value_name = "TOPIC:FIELD")]
+        x: String,
+        /// Voltage signal as TOPIC:FIELD.
+        #[arg(
+            long,
+            default_value = "/voltage_command:voltage",
+            value_name = "TOPIC:FIELD"
+        )]
+        voltage: String,
+        /// Sample times: the message header stamp, or the bag's log time.
+        #[arg(long, value_enum, default_value = "header")]
+        time: balancebot::analyze::TimeSource,
+        /// Disturbance onset, s after the first sample (default: the bag's provenance, else 0).
+        #[arg(long, allow_negative_numbers = true)]
+        t0: Option<f64>,
+        /// Voltage limit for the saturation metrics, V.
+        #[arg(long)]
+        voltage_limit: Option<f64>,
+        /// Output format of the metric table.
+        #[arg(long, value_enum, default_value = "markdown")]
+        format: report::Format,
+    },
+    /// Inspect or repair bags.
+    Bag {
+        #[command(subcommand)]
+        command: BagCommand,
     },
     /// Compute response metrics of one column of a CSV file (e.g. a trajectory from `sim`).
     Metrics {
@@ -92,6 +135,24 @@ enum Command {
         /// SVG heat-map output.
         #[arg(long, value_name = "FILE")]
         svg: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum BagCommand {
+    /// List a bag's files, topics, types and message counts.
+    Info {
+        #[arg(value_name = "BAG")]
+        bag: PathBuf,
+    },
+    /// Rewrite every message of every complete chunk of a killed recording into a new, valid
+    /// bag (the input is left as it is).
+    Recover {
+        #[arg(value_name = "BAG")]
+        bag: PathBuf,
+        /// Output bag folder (default: `<BAG>-recovered` beside the input).
+        #[arg(long, value_name = "DIR")]
+        output: Option<PathBuf>,
     },
 }
 
@@ -180,6 +241,7 @@ fn run(command: Command) -> Result<(), String> {
             input_csv,
             output_csv,
             format,
+            bag,
         } => {
             let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
             let strategies: Vec<Option<controller::config::Strategy>> = match controller {
@@ -224,11 +286,60 @@ fn run(command: Command) -> Result<(), String> {
                     std::fs::write(&path, run.trajectory.to_csv())
                         .map_err(|e| format!("{}: {e}", path.display()))?;
                 }
+                if let Some(directory) = &bag {
+                    let directory = if strategies.len() > 1 {
+                        let mut name = directory.as_os_str().to_os_string();
+                        name.push(format!("-{}", run.label()));
+                        PathBuf::from(name)
+                    } else {
+                        directory.clone()
+                    };
+                    let scenario = config.scenario.as_deref().unwrap_or("paper-impulse");
+                    balancebot::bag_record::record_run(&directory, &setup, &run, scenario)?;
+                }
                 runs.push(run);
             }
             print!("{}", report::render(&setup, &runs, format)?);
             Ok(())
         }
+        Command::Analyze {
+            bags,
+            theta,
+            x,
+            voltage,
+            time,
+            t0,
+            voltage_limit,
+            format,
+        } => {
+            use balancebot::analyze::{self, SignalKind, SignalSpec};
+            let options = analyze::AnalyzeOptions {
+                signals: vec![
+                    SignalSpec::parse("theta", "rad", SignalKind::Response, &theta)?,
+                    SignalSpec::parse("x", "m", SignalKind::Response, &x)?,
+                    SignalSpec::parse("voltage", "V", SignalKind::Voltage, &voltage)?,
+                ],
+                time,
+                t0_s: t0,
+                voltage_limit_v: voltage_limit,
+            };
+            let mut results = Vec::new();
+            for path in &bags {
+                results.extend(analyze::analyze_bag(path, &options)?);
+            }
+            print!("{}", analyze::render(&results, format)?);
+            Ok(())
+        }
+        Command::Bag { command } => match command {
+            BagCommand::Info { bag } => {
+                print!("{}", balancebot::analyze::info(&bag)?);
+                Ok(())
+            }
+            BagCommand::Recover { bag, output } => {
+                print!("{}", balancebot::analyze::recover(&bag, output.as_deref())?);
+                Ok(())
+            }
+        },
         Command::Metrics {
             input_csv,
             signal,

@@ -14,6 +14,9 @@ pub const CONTROLLER_NODE: &str = "controller";
 pub const DISTURBANCE_NODE: &str = "disturbance";
 /// The run itself (duration, name): read by `balancebot sim` and the launcher.
 pub const RUN_NODE: &str = "balancebot";
+/// The group of keys that only a node binary reads (`run.time_mode`, …): the in-process runner
+/// leaves it out.
+pub const NODE_RUN_GROUP: &[&str] = &["run"];
 
 /// A parameter file shipped in `config/` and compiled into the binary, so the CLI works from
 /// any directory.
@@ -164,10 +167,10 @@ pub fn load(choices: &Choices) -> Result<Setup, ConfigError> {
         let (node, key, value) = parse_override(text)?;
         set.set_override(node, key, value)?;
     }
-    let plant: PlantConfig = set.read(PLANT_NODE, "")?;
-    let controller: ControllerConfig = set.read(CONTROLLER_NODE, "")?;
+    let plant: PlantConfig = set.read_excluding(PLANT_NODE, "", NODE_RUN_GROUP)?;
+    let controller: ControllerConfig = set.read_excluding(CONTROLLER_NODE, "", NODE_RUN_GROUP)?;
     let disturbance = if set.has(DISTURBANCE_NODE, "") {
-        Some(set.read::<DisturbanceConfig>(DISTURBANCE_NODE, "")?)
+        Some(set.read_excluding::<DisturbanceConfig>(DISTURBANCE_NODE, "", NODE_RUN_GROUP)?)
     } else {
         None
     };

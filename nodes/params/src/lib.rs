@@ -258,10 +258,26 @@ impl ParameterSet {
         node: &str,
         prefix: &str,
     ) -> Result<T, ConfigError> {
+        self.read_excluding(node, prefix, &[])
+    }
+
+    /// Like [`Self::read`], leaving out the groups `excluded` (relative to `prefix`): a node
+    /// binary keeps its own run-time keys (e.g. `run.*`) beside a library's section, and each
+    /// side reads its part with unknown-key checking intact.
+    pub fn read_excluding<T: DeserializeOwned + Validate>(
+        &self,
+        node: &str,
+        prefix: &str,
+        excluded: &[&str],
+    ) -> Result<T, ConfigError> {
         let merged = self.merged(node);
         let mut tree = Mapping::new();
         for (key, entry) in &merged {
-            if let Some(rest) = under(key, prefix) {
+            if let Some(rest) = under(key, prefix)
+                && !excluded
+                    .iter()
+                    .any(|group| rest == *group || under(rest, group).is_some())
+            {
                 insert_dotted(&mut tree, rest, entry.value.clone());
             }
         }
@@ -620,6 +636,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("'plant_sim.robot.kind': unknown value 'linear'; allowed: `nonlinear` or `paper-linear`"), "{e}");
+    }
+
+    #[test]
+    fn excluded_groups_are_left_to_another_reader() {
+        let s = set("plant_sim:\n  ros__parameters:\n    robot: {mass_kg: 1.5, run: {mode: x}}\n");
+        assert!(s.read::<Robot>("plant_sim", "robot").is_err());
+        let r: Robot = s.read_excluding("plant_sim", "robot", &["run"]).unwrap();
+        assert_eq!(r.mass_kg, 1.5);
     }
 
     #[test]

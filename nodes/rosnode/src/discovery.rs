@@ -1,0 +1,192 @@
+//! DDS participants that honour `ROS_DOMAIN_ID` and `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+//!
+//! RustDDS discovers peers by SPDP multicast (239.255.0.1) and, with `same_host_loopback`, also
+//! by unicast SPDP to `127.0.0.1:7410+250·domain+2·pid` for participant ids 0‥11. `lo` here has
+//! no MULTICAST flag, so same-host discovery rides on those unicast announcements. LOCALHOST
+//! restricts the participant to 127.0.0.1 (`with_only_networks`): it joins and sends multicast
+//! only there and advertises only loopback locators, so nothing leaves the host.
+
+use ros2_client::Context;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use std::fmt;
+use std::net::{IpAddr, Ipv4Addr};
+
+/// Jazzy's `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// Only this host, over 127.0.0.1.
+    Localhost,
+    /// Every interface (Jazzy's default when unset).
+    Subnet,
+    /// No automatic discovery beyond this process' own participant.
+    Off,
+}
+
+/// How a node's DDS participant is set up.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DdsConfig {
+    pub domain_id: u16,
+    pub range: DiscoveryRange,
+    /// `ROS_STATIC_PEERS`, kept for the warning: RustDDS 0.15 has no initial-peers list.
+    pub static_peers: Vec<String>,
+}
+
+/// An environment variable with a value ROS 2 would reject.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EnvError(pub String);
+
+impl fmt::Display for EnvError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for EnvError {}
+
+/// The highest domain id whose ports fit in 16 bits (as ROS 2 documents for Linux).
+pub const MAX_DOMAIN_ID: u16 = 232;
+
+impl DdsConfig {
+    /// Reads `ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE`, the older `ROS_LOCALHOST_ONLY`
+    /// and `ROS_STATIC_PEERS` from the process environment.
+    pub fn from_env() -> Result<DdsConfig, EnvError> {
+        DdsConfig::from_vars(|name| std::env::var(name).ok())
+    }
+
+    /// As [`DdsConfig::from_env`], with the variables looked up by `var`.
+    pub fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<DdsConfig, EnvError> {
+        let set = |name: &str| {
+            var(name)
+                .map(|v| v.trim().to_string())
+                .filter(|v| !v.is_empty())
+        };
+        let domain_id = match set("ROS_DOMAIN_ID") {
+            None => 0,
+            Some(text) => text
+                .parse::<u16>()
+                .ok()
+                .filter(|id| *id <= MAX_DOMAIN_ID)
+                .ok_or_else(|| {
+                    EnvError(format!(
+                        "ROS_DOMAIN_ID={text}: expected an integer in 0..={MAX_DOMAIN_ID}"
+                    ))
+                })?,
+        };
+        let range = match set("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref() {
+            Some("LOCALHOST") => DiscoveryRange::Localhost,
+            Some("SUBNET") | Some("SYSTEM_DEFAULT") => DiscoveryRange::Subnet,
+            Some("OFF") => DiscoveryRange::Off,
+            Some(other) => {
+                return Err(EnvError(format!(
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE={other}: expected LOCALHOST, SUBNET or OFF"
+                )));
+            }
+            // Jazzy still honours the deprecated switch when the new variable is unset.
+            None if set("ROS_LOCALHOST_ONLY").as_deref() == Some("1") => DiscoveryRange::Localhost,
+            None => DiscoveryRange::Subnet,
+        };
+        let static_peers = set("ROS_STATIC_PEERS")
+            .map(|peers| {
+                peers
+                    .split(';')
+                    .map(str::trim)
+                    .filter(|p| !p.is_empty())
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default();
+        Ok(DdsConfig {
+            domain_id,
+            range,
+            static_peers,
+        })
+    }
+
+    /// Loopback-only on `domain_id`: what tests and benchmarks use.
+    pub fn localhost(domain_id: u16) -> DdsConfig {
+        DdsConfig {
+            domain_id,
+            range: DiscoveryRange::Localhost,
+            static_peers: Vec::new(),
+        }
+    }
+
+    /// Lines worth a warning: settings this implementation cannot honour.
+    pub fn warnings(&self) -> Vec<String> {
+        if self.static_peers.is_empty() {
+            Vec::new()
+        } else {
+            vec![format!(
+                "ROS_STATIC_PEERS ({}) ignored: RustDDS has no static peer list",
+                self.static_peers.join(";")
+            )]
+        }
+    }
+
+    /// A new DDS participant (one per node: endpoints of one participant only find each other
+    /// by multicast) wrapped in a ros2-client [`Context`].
+    pub fn create_context(&self) -> Result<Context, ros2_client::CreateError> {
+        let loopback = [IpAddr::V4(Ipv4Addr::LOCALHOST)];
+        let builder = DomainParticipantBuilder::new(self.domain_id);
+        let builder = match self.range {
+            DiscoveryRange::Localhost => builder
+                .with_only_networks(loopback)
+                .same_host_loopback(true),
+            DiscoveryRange::Subnet => builder.same_host_loopback(true),
+            // Without localhost SPDP peers and with only `lo` (no multicast), nobody is announced.
+            DiscoveryRange::Off => builder
+                .with_only_networks(loopback)
+                .same_host_loopback(false),
+        };
+        Context::from_domain_participant(builder.build()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(vars: &[(&str, &str)]) -> Result<DdsConfig, EnvError> {
+        DdsConfig::from_vars(|name| {
+            vars.iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, v)| v.to_string())
+        })
+    }
+
+    #[test]
+    fn defaults_are_domain_zero_subnet() {
+        let c = config(&[]).unwrap();
+        assert_eq!((c.domain_id, c.range), (0, DiscoveryRange::Subnet));
+    }
+
+    #[test]
+    fn variables_are_honoured() {
+        let c = config(&[
+            ("ROS_DOMAIN_ID", "42"),
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            ("ROS_STATIC_PEERS", "10.0.0.2; host.local"),
+        ])
+        .unwrap();
+        assert_eq!((c.domain_id, c.range), (42, DiscoveryRange::Localhost));
+        assert_eq!(c.static_peers, ["10.0.0.2", "host.local"]);
+        assert_eq!(c.warnings().len(), 1);
+        assert_eq!(
+            config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])
+                .unwrap()
+                .range,
+            DiscoveryRange::Off
+        );
+        assert_eq!(
+            config(&[("ROS_LOCALHOST_ONLY", "1")]).unwrap().range,
+            DiscoveryRange::Localhost
+        );
+    }
+
+    #[test]
+    fn bad_values_are_errors() {
+        assert!(config(&[("ROS_DOMAIN_ID", "233")]).is_err());
+        assert!(config(&[("ROS_DOMAIN_ID", "-1")]).is_err());
+        assert!(config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")]).is_err());
+    }
+}

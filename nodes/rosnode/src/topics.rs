@@ -1,0 +1,51 @@
+//! The topics, services and lockstep contract that balancebot's nodes share.
+//!
+//! | name (relative, remappable) | type | QoS | publisher → subscribers |
+//! |---|---|---|---|
+//! | `clock` | `rosgraph_msgs/msg/Clock` | [`qos::clock_publisher`] / [`qos::clock_subscription`] | plant_sim (lockstep only) → disturbance, recorder, ROS tools |
+//! | `state` | `balancebot_msgs/msg/StateEstimate` | [`qos::reliable`] | plant_sim (ground truth) or hw_bridge (estimate) → controller |
+//! | `imu` | `sensor_msgs/msg/Imu` | [`qos::sensor_data`] | plant_sim / hw_bridge → anyone |
+//! | `joint_states` | `sensor_msgs/msg/JointState` | [`qos::sensor_data`] | plant_sim / hw_bridge → anyone |
+//! | `voltage_command` | `balancebot_msgs/msg/VoltageCommand` | [`qos::reliable`] | controller → plant_sim / hw_bridge |
+//! | `disturbance` | `balancebot_msgs/msg/AppliedDisturbance` | [`qos::reliable`] | disturbance → plant_sim (and the controller, for a position offset) |
+//! | `controller/status` | `balancebot_msgs/msg/ControllerStatus` | [`qos::status`] | controller → anyone |
+//! | service `controller/set_strategy` | `balancebot_msgs/srv/SetStrategy` | services | → controller |
+//! | service `disturbance/trigger` | `std_srvs/srv/Trigger` | services | → disturbance |
+//!
+//! # Lockstep (sim time)
+//! One control period per command, so a run is as fast as the loop can go and two runs give
+//! identical data:
+//! 1. plant_sim publishes `clock` = `t_k`, then `state` (stamp `t_k`), `imu`, `joint_states`;
+//! 2. the controller answers each new `state` stamp with one `voltage_command` carrying the same
+//!    stamp (a repeated stamp gets the cached answer, so a re-sent state never advances the
+//!    controller's internal state twice);
+//! 3. the disturbance node answers each `clock` tick with one `disturbance` stamped `t_k` (the
+//!    profile's value at `t_k`);
+//! 4. plant_sim waits for the command stamped `t_k` (and, when told a disturbance node runs,
+//!    for the disturbance stamped `t_k`), holds both over `[t_k, t_k + period)`, integrates, and
+//!    goes on with `t_{k+1}`. While it waits it re-sends `clock` and `state` every
+//!    [`LOCKSTEP_RESEND`], because samples written before discovery completes are lost.
+//!
+//! This is the in-process runner's loop (`balancebot::runner`) spread over processes, so a
+//! lockstep run over DDS reproduces `balancebot sim` exactly.
+
+use std::time::Duration;
+
+pub const CLOCK: &str = "clock";
+pub const STATE: &str = "state";
+pub const IMU: &str = "imu";
+pub const JOINT_STATES: &str = "joint_states";
+pub const VOLTAGE_COMMAND: &str = "voltage_command";
+pub const DISTURBANCE: &str = "disturbance";
+pub const CONTROLLER_STATUS: &str = "controller/status";
+pub const SET_STRATEGY: &str = "controller/set_strategy";
+pub const TRIGGER_DISTURBANCE: &str = "disturbance/trigger";
+
+/// How often a lockstep plant re-sends its current clock and state while it waits.
+pub const LOCKSTEP_RESEND: Duration = Duration::from_millis(100);
+
+/// Wheel joint names in `joint_states`.
+pub const WHEEL_JOINTS: [&str; 2] = ["left_wheel_joint", "right_wheel_joint"];
+
+/// The line a node prints on stdout once it is ready (its endpoints matched), for launchers.
+pub const READY_LINE_PREFIX: &str = "balancebot-ready";
