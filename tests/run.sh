@@ -13,12 +13,13 @@ cargo fmt --all -- --check
 step "lints"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
-# One release build serves the Rust tests and the binary the Python checks drive.
+# One release build serves the Rust tests and the binaries that the end-to-end tests and the
+# Python checks start as processes (built first: tests in one package run another's binaries).
+step "binaries (balancebot CLI, nodes, test peers)"
+cargo build --release --locked --workspace --bins
+
 step "Rust tests (release profile)"
 cargo test --workspace --release --locked
-
-step "binaries (balancebot CLI, node and test binaries)"
-cargo build --release --locked -p balancebot -p rosnode --bins
 
 step "Python reference environment (.venv)"
 if [ ! -x .venv/bin/python ]; then

@@ -4,6 +4,7 @@
 
 pub mod analyze;
 pub mod bag_record;
+pub mod launch;
 pub mod metrics;
 pub mod model;
 pub mod report;

@@ -62,6 +62,49 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         bag: Option<PathBuf>,
     },
+    /// Run a scenario over DDS with the node processes (plant_sim, controller, disturbance), as
+    /// `ros2 launch` would: start them, wait until they find each other, run, stop them, and
+    /// print the metric table. Discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
+    /// unless the environment sets a range.
+    Run {
+        /// Control law.
+        #[arg(long, value_enum, default_value = "lqr")]
+        controller: StrategyChoice,
+        /// The plant side: `sim` (plant_sim node) or `hw` (hardware bridge).
+        #[arg(long, value_enum, default_value = "sim")]
+        plant: PlantSide,
+        /// Plant model of plant_sim; also picks the preset meant for it unless --preset is given.
+        #[arg(long, value_enum)]
+        model: Option<PlantChoice>,
+        /// Time mode: `lockstep` (sim time, one control period per command, deterministic) or
+        /// `realtime` (wall clock at the control rate).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        time: balancebot::launch::TimeMode,
+        /// Preset: `paper`, `nonlinear-12v`, or a file.
+        #[arg(long, value_name = "NAME|FILE")]
+        preset: Option<String>,
+        /// Scenario: `paper-impulse` (default), `initial-tilt`, `quiet`, or a file.
+        #[arg(long, value_name = "NAME|FILE")]
+        scenario: Option<String>,
+        /// Extra ROS 2 parameter file(s), applied after the preset and scenario.
+        #[arg(long = "params-file", value_name = "FILE")]
+        params_files: Vec<PathBuf>,
+        /// Override one parameter, e.g. `controller.pd.kp:=3.0`.
+        #[arg(long = "param", short = 'p', value_name = "NODE.KEY:=VALUE")]
+        params: Vec<String>,
+        /// Folder for the run's parameter files, node logs and trajectory (default bags/<run-id>/run).
+        #[arg(long, value_name = "DIR")]
+        run_dir: Option<PathBuf>,
+        /// How long the nodes may take to connect, s.
+        #[arg(long, default_value_t = 20.0)]
+        discovery_timeout_s: f64,
+        /// Copy the plant's trajectory CSV (t,x,x_dot,theta,theta_dot,voltage) here.
+        #[arg(long, value_name = "FILE")]
+        output_csv: Option<PathBuf>,
+        /// Output format of the metric table.
+        #[arg(long, value_enum, default_value = "markdown")]
+        format: report::Format,
+    },
     /// Response metrics of θ(t), x(t) and V(t) recorded in rosbag2 bags (folders or .mcap files,
     /// written by balancebot or by `ros2 bag record`).
     Analyze {
@@ -167,6 +210,34 @@ enum ControllerChoice {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum StrategyChoice {
+    Pd,
+    Lqr,
+    Smc,
+    Flc,
+}
+
+impl StrategyChoice {
+    fn strategy(self) -> controller::config::Strategy {
+        use controller::config::Strategy;
+        match self {
+            StrategyChoice::Pd => Strategy::Pd,
+            StrategyChoice::Lqr => Strategy::Lqr,
+            StrategyChoice::Smc => Strategy::Smc,
+            StrategyChoice::Flc => Strategy::Flc,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum PlantSide {
+    /// The plant_sim node.
+    Sim,
+    /// The hardware bridge (IMU + motor driver over a serial port).
+    Hw,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum PlantChoice {
     /// Eq. 1–2 (consistent form) with Table 1 parameters.
     Nonlinear,
@@ -197,10 +268,7 @@ struct ConfigArgs {
 impl ConfigArgs {
     fn choices(&self) -> Choices {
         Choices {
-            plant: self.plant.map(|p| match p {
-                PlantChoice::Nonlinear => PlantModel::Nonlinear,
-                PlantChoice::PaperLinear => PlantModel::PaperLinear,
-            }),
+            plant: self.plant.map(plant_model),
             preset: self.preset.clone(),
             scenario: self.scenario.clone(),
             params_files: self.params_files.clone(),
@@ -220,8 +288,65 @@ fn main() -> ExitCode {
     }
 }
 
+fn plant_model(choice: PlantChoice) -> PlantModel {
+    match choice {
+        PlantChoice::Nonlinear => PlantModel::Nonlinear,
+        PlantChoice::PaperLinear => PlantModel::PaperLinear,
+    }
+}
+
 fn run(command: Command) -> Result<(), String> {
     match command {
+        Command::Run {
+            controller,
+            plant,
+            model,
+            time,
+            preset,
+            scenario,
+            params_files,
+            params,
+            run_dir,
+            discovery_timeout_s,
+            output_csv,
+            format,
+        } => {
+            if plant == PlantSide::Hw {
+                return Err("--plant hw needs the hw_bridge node, which is not built yet (see the hardware-bridge issue)".into());
+            }
+            let choices = Choices {
+                plant: model.map(plant_model),
+                preset,
+                scenario,
+                params_files,
+                overrides: params,
+            };
+            let setup = setup::load(&choices).map_err(|e| e.to_string())?;
+            let strategy = controller.strategy();
+            let run_dir = run_dir.unwrap_or_else(|| {
+                PathBuf::from("bags")
+                    .join(balancebot::launch::run_id(&setup, strategy))
+                    .join("run")
+            });
+            let options = balancebot::launch::LaunchOptions {
+                strategy,
+                time,
+                run_dir: run_dir.clone(),
+                discovery_timeout: std::time::Duration::from_secs_f64(discovery_timeout_s.max(0.1)),
+                bin_dir: balancebot::launch::default_bin_dir(),
+            };
+            let run = balancebot::launch::launch(&setup, &options)?;
+            if let Some(path) = output_csv {
+                std::fs::write(&path, run.trajectory.to_csv())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+            print!(
+                "{}",
+                report::render(&setup, std::slice::from_ref(&run), format)?
+            );
+            eprintln!("balancebot run: files in {}", run_dir.display());
+            Ok(())
+        }
         Command::Model { config, json } => {
             let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
             let analysis = balancebot::model::analyse(&setup)?;

@@ -80,6 +80,36 @@ impl Trajectory {
     }
 }
 
+impl Trajectory {
+    /// Reads back what [`Trajectory::to_csv`] wrote (e.g. by a plant node): the voltage column
+    /// becomes both the commanded and the applied voltage; the flags are not in the CSV.
+    pub fn from_csv(text: &str, origin: &str) -> Result<Trajectory, String> {
+        let columns = read_csv_columns(
+            text,
+            origin,
+            &["t", "x", "x_dot", "theta", "theta_dot", "voltage"],
+        )?;
+        let samples = (0..columns[0].len())
+            .map(|k| Sample {
+                time_s: columns[0][k],
+                state: State {
+                    position_m: columns[1][k],
+                    velocity_m_s: columns[2][k],
+                    tilt_rad: columns[3][k],
+                    tilt_rate_rad_s: columns[4][k],
+                },
+                commanded_voltage_v: columns[5][k],
+                applied_voltage_v: columns[5][k],
+                disturbance: 0.0,
+                controller_saturated: false,
+                plant_saturated: false,
+                rejected_non_finite_input: false,
+            })
+            .collect();
+        Ok(Trajectory { samples })
+    }
+}
+
 /// Closed-loop lockstep run of `duration_s` at `period_s` per control update.
 pub fn run_closed_loop(
     simulator: &mut Simulator,

@@ -13,6 +13,7 @@ pub mod discovery;
 pub mod names;
 mod node;
 pub mod qos;
+pub mod signals;
 pub mod topics;
 
 pub use args::{ArgsError, ParamOverride, Remap, RosArgs};
@@ -21,6 +22,7 @@ pub use names::NameError;
 pub use node::{NodeError, NodeSetup, RosNode, ServiceFraming, load_parameters};
 pub use ros2_client::log::LogLevel;
 pub use ros2_client::{Client, Publisher, Server, Subscription};
+pub use signals::{StopFlag, stop_flag};
 
 use std::time::{Duration, Instant};
 

@@ -1,0 +1,386 @@
+//! `balancebot run`: starts the node processes of a scenario (as `ros2 launch` would), waits for
+//! them to find each other, runs the scenario, stops them cleanly and reports.
+//!
+//! The launcher itself speaks no DDS. It resolves the configuration like `balancebot sim` does,
+//! hands each node exactly its merged section as a `--params-file` (plus the `run.*` keys that
+//! tie them together: time mode, control period, duration, the controller's design model), and
+//! reads the plant's stdout: its ready line says the loop is connected (the first command
+//! arrived), its exit says the run is over. Every node is local, so discovery stays on
+//! loopback (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`) unless the environment sets a range.
+
+use crate::model;
+use crate::scenario::{self, Run};
+use crate::setup::{self, Setup};
+use controller::config::Strategy;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// How the nodes follow time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TimeMode {
+    /// Sim time: the plant advances one control period per command (fast, deterministic).
+    Lockstep,
+    /// Wall-clock time at the control rate.
+    Realtime,
+}
+
+impl TimeMode {
+    fn name(self) -> &'static str {
+        match self {
+            TimeMode::Lockstep => "lockstep",
+            TimeMode::Realtime => "realtime",
+        }
+    }
+}
+
+/// What `balancebot run` was asked to do.
+#[derive(Clone, Debug)]
+pub struct LaunchOptions {
+    pub strategy: Strategy,
+    pub time: TimeMode,
+    /// Where the run's files go (parameter files, node logs, trajectory).
+    pub run_dir: PathBuf,
+    /// How long the nodes may take to connect.
+    pub discovery_timeout: Duration,
+    /// Directory holding the node binaries (default: beside this executable).
+    pub bin_dir: PathBuf,
+}
+
+/// The line the plant prints once the loop is connected.
+const READY_PREFIX: &str = "balancebot-ready";
+
+/// The directory of the running executable: node binaries are built beside it.
+pub fn default_bin_dir() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// A unique run id: `<scenario>-<controller>-<unix seconds>-<pid>`.
+pub fn run_id(setup: &Setup, strategy: Strategy) -> String {
+    let seconds = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let scenario = Path::new(&setup.scenario)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    format!(
+        "{scenario}-{}-{seconds}-{}",
+        strategy.name(),
+        std::process::id()
+    )
+}
+
+struct NodeProcess {
+    name: &'static str,
+    child: Child,
+    log_path: PathBuf,
+}
+
+impl NodeProcess {
+    fn stop(&mut self, grace: Duration) -> Option<i32> {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            return status.code();
+        }
+        // SIGINT first, as ros2 launch does, so nodes flush and exit 0
+        let _ = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status();
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        self.child.wait().ok().and_then(|s| s.code())
+    }
+
+    fn log_tail(&self) -> String {
+        let text = std::fs::read_to_string(&self.log_path).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        lines[lines.len().saturating_sub(5)..].join("\n    ")
+    }
+}
+
+fn spawn(
+    name: &'static str,
+    options: &LaunchOptions,
+    params_file: &Path,
+    stdout: Stdio,
+) -> Result<NodeProcess, String> {
+    let binary = options.bin_dir.join(name);
+    if !binary.exists() {
+        return Err(format!(
+            "node binary {} not found (build the nodes: cargo build --release --workspace)",
+            binary.display()
+        ));
+    }
+    let log_path = options.run_dir.join(format!("{name}.log"));
+    let log =
+        std::fs::File::create(&log_path).map_err(|e| format!("{}: {e}", log_path.display()))?;
+    let mut command = Command::new(&binary);
+    command
+        .arg("--ros-args")
+        .arg("--params-file")
+        .arg(params_file)
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(log);
+    if std::env::var_os("ROS_AUTOMATIC_DISCOVERY_RANGE").is_none() {
+        command.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    }
+    let child = command
+        .spawn()
+        .map_err(|e| format!("starting {}: {e}", binary.display()))?;
+    Ok(NodeProcess {
+        name,
+        child,
+        log_path,
+    })
+}
+
+/// Runs the scenario of `setup` over DDS with the node processes; returns the run measured from
+/// the plant's trajectory.
+pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
+    std::fs::create_dir_all(&options.run_dir)
+        .map_err(|e| format!("{}: {e}", options.run_dir.display()))?;
+    let mut parameters = setup.parameters.clone();
+    let mode = options.time.name();
+    let trajectory_path = options.run_dir.join("trajectory.csv");
+    let (_, onset_s) = scenario::disturbance(setup)?;
+    let with_disturbance = setup
+        .disturbance
+        .as_ref()
+        .is_some_and(|d| d.profile != disturbance::ProfileKind::None);
+    let linear = model::linear_model(setup)?;
+    let a: Vec<String> = (0..4)
+        .flat_map(|i| (0..4).map(move |j| (i, j)))
+        .map(|(i, j)| format!("{:?}", linear.a[(i, j)]))
+        .collect();
+    let b: Vec<String> = (0..4).map(|i| format!("{:?}", linear.b[i])).collect();
+    // `{:?}` keeps a decimal point on every float ("10.0", not "10"): ROS 2 parameters are
+    // typed, and an integer where a double is declared is refused
+    let set = |parameters: &mut params::ParameterSet, node: &str, key: &str, value: String| {
+        parameters
+            .set_override(node, key, &value)
+            .map_err(|e| e.to_string())
+    };
+    set(
+        &mut parameters,
+        setup::PLANT_NODE,
+        "run.time_mode",
+        mode.into(),
+    )?;
+    set(
+        &mut parameters,
+        setup::PLANT_NODE,
+        "run.control_period_s",
+        format!("{:?}", setup.controller.control_period_s),
+    )?;
+    set(
+        &mut parameters,
+        setup::PLANT_NODE,
+        "run.duration_s",
+        format!("{:?}", setup.run.duration_s),
+    )?;
+    set(
+        &mut parameters,
+        setup::PLANT_NODE,
+        "run.wait_for_disturbance",
+        with_disturbance.to_string(),
+    )?;
+    set(
+        &mut parameters,
+        setup::PLANT_NODE,
+        "run.trajectory_csv",
+        format!("'{}'", trajectory_path.display()),
+    )?;
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "strategy",
+        options.strategy.name().into(),
+    )?;
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "run.time_mode",
+        mode.into(),
+    )?;
+    // a position-offset disturbance reaches the controller; in lockstep it waits for it
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "run.wait_for_disturbance",
+        with_disturbance.to_string(),
+    )?;
+    // the controller designs on exactly the model the in-process runner uses
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "run.design_model",
+        "explicit".into(),
+    )?;
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "run.model_a",
+        format!("[{}]", a.join(", ")),
+    )?;
+    set(
+        &mut parameters,
+        setup::CONTROLLER_NODE,
+        "run.model_b",
+        format!("[{}]", b.join(", ")),
+    )?;
+    set(
+        &mut parameters,
+        setup::DISTURBANCE_NODE,
+        "run.time_mode",
+        mode.into(),
+    )?;
+    if options.time == TimeMode::Realtime {
+        set(
+            &mut parameters,
+            setup::DISTURBANCE_NODE,
+            "run.duration_s",
+            format!("{:?}", setup.run.duration_s + 5.0),
+        )?;
+    }
+
+    let mut nodes_to_start: Vec<&'static str> = vec!["controller", "plant_sim"];
+    if with_disturbance {
+        nodes_to_start.insert(0, "disturbance");
+    }
+    let mut processes: Vec<NodeProcess> = Vec::new();
+    let (lines_tx, lines_rx) = mpsc::channel::<String>();
+    for name in &nodes_to_start {
+        let params_file = options.run_dir.join(format!("{name}.params.yaml"));
+        std::fs::write(&params_file, parameters.to_params_file(name))
+            .map_err(|e| format!("{}: {e}", params_file.display()))?;
+        let is_plant = *name == "plant_sim";
+        let stdout = if is_plant {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        };
+        match spawn(name, options, &params_file, stdout) {
+            Ok(mut process) => {
+                if is_plant && let Some(out) = process.child.stdout.take() {
+                    let tx = lines_tx.clone();
+                    std::thread::spawn(move || {
+                        for line in BufReader::new(out).lines().map_while(Result::ok) {
+                            if tx.send(line).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                }
+                processes.push(process);
+            }
+            Err(e) => {
+                for p in &mut processes {
+                    p.stop(Duration::from_secs(2));
+                }
+                return Err(e);
+            }
+        }
+    }
+    drop(lines_tx);
+    let result = supervise(setup, options, &mut processes, &lines_rx);
+    let exit_codes: Vec<(&str, Option<i32>)> = processes
+        .iter_mut()
+        .map(|p| (p.name, p.stop(Duration::from_secs(5))))
+        .collect();
+    result?;
+    for (name, code) in &exit_codes {
+        if *code != Some(0) {
+            let tail = processes
+                .iter()
+                .find(|p| p.name == *name)
+                .map(|p| p.log_tail())
+                .unwrap_or_default();
+            return Err(format!(
+                "{name} exited with {code:?}; its last log lines:\n    {tail}"
+            ));
+        }
+    }
+    let text = std::fs::read_to_string(&trajectory_path).map_err(|e| {
+        format!(
+            "the plant wrote no trajectory ({}): {e}",
+            trajectory_path.display()
+        )
+    })?;
+    let trajectory =
+        crate::runner::Trajectory::from_csv(&text, &trajectory_path.display().to_string())?;
+    let metrics = scenario::measure(&trajectory, onset_s, setup.plant.voltage_limit())?;
+    Ok(Run {
+        strategy: Some(options.strategy),
+        trajectory,
+        disturbance_onset_s: onset_s,
+        metrics,
+    })
+}
+
+fn supervise(
+    setup: &Setup,
+    options: &LaunchOptions,
+    processes: &mut [NodeProcess],
+    lines: &mpsc::Receiver<String>,
+) -> Result<(), String> {
+    let started = Instant::now();
+    let mut ready = false;
+    // lockstep runs far faster than real time; allow real time plus a margin either way
+    let run_limit = Duration::from_secs_f64(setup.run.duration_s * 3.0 + 60.0);
+    loop {
+        for p in processes.iter_mut() {
+            if let Ok(Some(status)) = p.child.try_wait() {
+                if p.name == "plant_sim" && status.success() && ready {
+                    return Ok(());
+                }
+                return Err(format!(
+                    "{} stopped early ({status}); its last log lines:\n    {}",
+                    p.name,
+                    p.log_tail()
+                ));
+            }
+        }
+        match lines.recv_timeout(Duration::from_millis(50)) {
+            Ok(line) if line.starts_with(READY_PREFIX) => {
+                ready = true;
+                eprintln!(
+                    "balancebot run: nodes connected after {:.2} s",
+                    started.elapsed().as_secs_f64()
+                );
+            }
+            Ok(line) => eprintln!("[plant_sim] {line}"),
+            Err(mpsc::RecvTimeoutError::Timeout) | Err(mpsc::RecvTimeoutError::Disconnected) => {}
+        }
+        if !ready && started.elapsed() > options.discovery_timeout {
+            let names: Vec<&str> = processes.iter().map(|p| p.name).collect();
+            return Err(format!(
+                "the nodes ({}) found no peers within {:.0} s: plant_sim never received a command. \
+                 Check that they share ROS_DOMAIN_ID and a discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE={}); logs in {}",
+                names.join(", "),
+                options.discovery_timeout.as_secs_f64(),
+                std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+                    .unwrap_or_else(|_| "LOCALHOST (set by the launcher)".into()),
+                options.run_dir.display()
+            ));
+        }
+        if started.elapsed() > run_limit {
+            return Err(format!(
+                "the run did not finish within {:.0} s",
+                run_limit.as_secs_f64()
+            ));
+        }
+    }
+}

@@ -1,0 +1,138 @@
+//! `disturbance`: publishes the configured disturbance profile on `disturbance`, following
+//! `clock` in lockstep or a wall-clock rate in realtime; `disturbance/trigger` replays it.
+
+use balancebot_msgs::AppliedDisturbance;
+use balancebot_msgs::builtin_interfaces::Time;
+use balancebot_msgs::rosgraph_msgs::Clock;
+use balancebot_msgs::std_srvs::{Trigger, TriggerResponse};
+use clap::Parser;
+use disturbance::DisturbanceConfig;
+use disturbance_node::{Player, RunConfig, TimeMode};
+use rosnode::{LogLevel, NodeSetup, RosArgs, RosNode, qos, topics};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// balancebot disturbance node.
+///
+/// Publishes `disturbance` (balancebot_msgs/msg/AppliedDisturbance, reliable): the profile of
+/// the `disturbance` parameters (profile, injection, amplitude, start_s, …; see the
+/// disturbance crate) at its injection point. With `run.time_mode: lockstep` it answers every
+/// `clock` tick (rosgraph_msgs/msg/Clock) with the value at that tick; with `realtime` it
+/// publishes every `run.publish_period_s`. The service `disturbance/trigger`
+/// (std_srvs/srv/Trigger) plays the profile again from now.
+///
+/// Parameters come from `--ros-args --params-file FILE -p KEY:=VALUE`; names can be remapped
+/// (`-r disturbance:=/other`, `-r __ns:=/robot1`).
+#[derive(Parser)]
+#[command(name = "disturbance", version)]
+struct Options {}
+
+const NODE: &str = "disturbance";
+
+fn run() -> Result<(), String> {
+    let (own_args, ros_args) = RosArgs::from_env().map_err(|e| e.to_string())?;
+    if let Err(e) = Options::try_parse_from(&own_args) {
+        // --help and --version are not errors
+        let _ = e.print();
+        std::process::exit(if e.use_stderr() { 2 } else { 0 });
+    }
+    let setup = NodeSetup::from_env(NODE).map_err(|e| e.to_string())?;
+    let mut node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
+    let config: DisturbanceConfig = node
+        .parameters()
+        .read_excluding(node.name(), "", &["run"])
+        .map_err(|e| e.to_string())?;
+    let run: RunConfig = node.read_params("run").map_err(|e| e.to_string())?;
+    let mut player = Player::new(config).map_err(|e| format!("disturbance: {e}"))?;
+    let publisher = node
+        .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
+        .map_err(|e| e.to_string())?;
+    let trigger = node
+        .server::<Trigger>(topics::TRIGGER_DISTURBANCE)
+        .map_err(|e| e.to_string())?;
+    // reliable: every tick the plant sends must be answered (the plant waits for it)
+    let clock = match run.time_mode {
+        TimeMode::Lockstep => Some(
+            node.subscription::<Clock>(topics::CLOCK, qos::reliable())
+                .map_err(|e| e.to_string())?,
+        ),
+        TimeMode::Realtime => None,
+    };
+    let _spinner = node.spawn_spinner().map_err(|e| e.to_string())?;
+    let stop = rosnode::stop_flag().map_err(|e| e.to_string())?;
+    node.log(
+        LogLevel::Info,
+        &format!("playing the disturbance in {:?} mode", run.time_mode),
+    );
+
+    let answer_triggers = |player: &mut Player, now: Time| {
+        while let Ok(Some((id, _request))) = trigger.receive_request() {
+            player.trigger(now.as_secs_f64());
+            let response = TriggerResponse {
+                success: true,
+                message: format!("disturbance replayed from t = {:.3} s", now.as_secs_f64()),
+            };
+            if trigger.send_response(id, response).is_err() {
+                node.log(LogLevel::Warn, "could not answer a trigger request");
+            }
+        }
+    };
+
+    match clock {
+        Some(clock) => {
+            let mut last_tick = Time::default();
+            while !stop.is_set() {
+                match rosnode::receive(&clock, Duration::from_millis(50)) {
+                    Ok(Some(tick)) => {
+                        last_tick = tick.clock;
+                        answer_triggers(&mut player, last_tick);
+                        if publisher.publish(player.message_at(tick.clock)).is_err() {
+                            node.log(LogLevel::Warn, "publishing the disturbance failed");
+                        }
+                    }
+                    Ok(None) => answer_triggers(&mut player, last_tick),
+                    Err(e) => node.log(
+                        LogLevel::Warn,
+                        &format!("dropped a malformed clock sample: {e:?}"),
+                    ),
+                }
+            }
+        }
+        None => {
+            let period = Duration::from_secs_f64(run.publish_period_s);
+            let started = Instant::now();
+            let mut next = started;
+            while !stop.is_set() {
+                let elapsed_s = started.elapsed().as_secs_f64();
+                if run.duration_s > 0.0 && elapsed_s >= run.duration_s {
+                    break;
+                }
+                let now = Time::from_secs_f64(elapsed_s).unwrap_or_default();
+                answer_triggers(&mut player, now);
+                if publisher.publish(player.message_at(now)).is_err() {
+                    node.log(LogLevel::Warn, "publishing the disturbance failed");
+                }
+                next += period;
+                let now = Instant::now();
+                if next > now {
+                    std::thread::sleep(next - now);
+                } else {
+                    // behind schedule: skip the missed ticks instead of bursting
+                    next = now;
+                }
+            }
+        }
+    }
+    node.log(LogLevel::Info, "stopped");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("disturbance: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! The `plant_sim` ROS 2 node: the plant_sim library's simulator behind the topics of
+//! `rosnode::topics`, in lockstep (sim time, reproducible) or realtime (wall clock) mode.
+//!
+//! - [`config`]: parameters (`PlantConfig` beside the node's own `run.*` group) and `--help`;
+//! - [`outputs`]: the `state`, `imu` and `joint_states` messages of a plant state (pure);
+//! - [`shell`]: the DDS endpoints;
+//! - [`lockstep`], [`realtime`]: the two loops.
+
+pub mod config;
+pub mod lockstep;
+pub mod outputs;
+pub mod realtime;
+pub mod shell;
+
+use crate::config::{LONG_ABOUT, NODE_NAME, NodeConfig, TimeMode};
+use crate::shell::{PlantConstants, Shell};
+use balancebot::runner::Trajectory;
+use clap::Parser;
+use plant_sim::simulator::Simulator;
+use rosnode::{LogLevel, NodeSetup, RosArgs, RosNode};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The node's own command line: nothing but `--help`; everything else is `--ros-args`.
+#[derive(Parser, Debug)]
+#[command(
+    name = "plant_sim",
+    about = "balancebot's plant simulator node (lockstep or realtime)",
+    long_about = LONG_ABOUT,
+    after_help = "Usage with ROS arguments: plant_sim --ros-args --params-file FILE -p run.time_mode:=lockstep"
+)]
+pub struct Options {}
+
+/// Set by SIGINT/SIGTERM; the loops poll it.
+#[derive(Clone, Debug, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// A flag that SIGINT and SIGTERM set.
+    pub fn on_signals() -> std::io::Result<StopFlag> {
+        let flag = StopFlag::default();
+        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(signal, Arc::clone(&flag.0))?;
+        }
+        Ok(flag)
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    pub fn set(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// How a loop ended: what it recorded, its one-line summary, and the error that ended it early.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub trajectory: Trajectory,
+    pub summary: String,
+    pub error: Option<String>,
+}
+
+/// Parses `std::env::args()`, runs the node, and turns failures into one stderr line and
+/// exit code 1.
+pub fn main_with_env_args() -> ExitCode {
+    match run(std::env::args().collect()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("plant_sim: {error}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs the node with `args` (program name first).
+pub fn run(args: Vec<String>) -> Result<(), String> {
+    let (own_args, ros_args) = RosArgs::split(args).map_err(|e| e.to_string())?;
+    // --help and bad flags are handled before any DDS participant exists.
+    if let Err(error) = Options::try_parse_from(own_args) {
+        error.exit();
+    }
+    let node_name = ros_args.node_name.clone().unwrap_or(NODE_NAME.to_string());
+    // Parameters are checked before the participant too, so a bad file fails fast.
+    let parameters = rosnode::load_parameters(params::ParameterSet::new(), &ros_args, &node_name)
+        .map_err(|e| e.to_string())?;
+    let config = NodeConfig::read(&parameters, &node_name).map_err(|e| e.to_string())?;
+    let mut simulator = Simulator::from_config(&config.plant).map_err(|e| e.to_string())?;
+    let stop = StopFlag::on_signals().map_err(|e| format!("installing signal handlers: {e}"))?;
+
+    let setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
+    let node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
+    let constants = PlantConstants {
+        gravity_m_s2: config.plant.robot.gravity_m_s2,
+        wheel_radius_m: config.plant.robot.wheel_radius_m,
+    };
+    let lockstep = config.run.time_mode == TimeMode::Lockstep;
+    let mut shell = Shell::new(node, lockstep, constants).map_err(|e| e.to_string())?;
+
+    let outcome = if lockstep {
+        lockstep::run(&mut shell, &mut simulator, &config.run, &stop)
+    } else {
+        let record = config.run.trajectory_csv().is_some();
+        realtime::run(&mut shell, &mut simulator, &config.run, record, &stop)
+    };
+    if stop.is_set() {
+        shell.log(LogLevel::Info, "stopped by a signal");
+    }
+    let mut summary = outcome.summary;
+    if shell.publish_failures() > 0 {
+        summary.push_str(&format!("; {} publish failures", shell.publish_failures()));
+    }
+    if let Some(path) = config.run.trajectory_csv() {
+        std::fs::write(path, outcome.trajectory.to_csv())
+            .map_err(|e| format!("run.trajectory_csv: writing {}: {e}", path.display()))?;
+        shell.log(
+            LogLevel::Info,
+            &format!(
+                "trajectory ({} rows) written to {}",
+                outcome.trajectory.samples.len(),
+                path.display()
+            ),
+        );
+    }
+    println!("{summary}");
+    match outcome.error {
+        Some(error) => Err(error),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,187 @@
+//! The node's DDS side: its endpoints, publishing one plant state, draining the inputs.
+
+use crate::outputs;
+use balancebot_msgs::builtin_interfaces::Time;
+use balancebot_msgs::rosgraph_msgs::Clock;
+use balancebot_msgs::sensor_msgs::{Imu, JointState};
+use balancebot_msgs::{AppliedDisturbance, StateEstimate, VoltageCommand};
+use plant_sim::simulator::Simulator;
+use plant_sim::{PlantInput, State};
+use rosnode::topics::{
+    CLOCK, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
+};
+use rosnode::{LogLevel, NodeError, Publisher, RosNode, Subscription, qos};
+use serde::de::DeserializeOwned;
+use std::io::Write as _;
+
+/// At most this many samples are taken from one subscription per drain, so a flood of
+/// undecodable samples cannot starve the loop.
+const MAX_SAMPLES_PER_DRAIN: usize = 256;
+
+/// The plant constants the published messages need.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantConstants {
+    pub gravity_m_s2: f64,
+    pub wheel_radius_m: f64,
+}
+
+/// The running node with its publishers and subscriptions.
+pub struct Shell {
+    node: RosNode,
+    /// Only in lockstep: in realtime the wall clock is the ROS clock, nobody publishes `clock`.
+    clock: Option<Publisher<Clock>>,
+    state: Publisher<StateEstimate>,
+    imu: Publisher<Imu>,
+    joint_states: Publisher<JointState>,
+    commands: Subscription<VoltageCommand>,
+    disturbances: Subscription<AppliedDisturbance>,
+    constants: PlantConstants,
+    ready_printed: bool,
+    publish_failures: u64,
+}
+
+impl Shell {
+    /// Creates the endpoints of the topic table on `node`; `clock` only when `with_clock`.
+    ///
+    /// ros2-client's spinner is deliberately not started: it would create its own `/clock`
+    /// topic typed `builtin_interfaces/Time` in this participant beside ours (see
+    /// `shared/reference/ros2-formats.md`); this node needs none of what it serves.
+    pub fn new(
+        mut node: RosNode,
+        with_clock: bool,
+        constants: PlantConstants,
+    ) -> Result<Shell, NodeError> {
+        let clock = if with_clock {
+            Some(node.publisher::<Clock>(CLOCK, qos::clock_publisher())?)
+        } else {
+            None
+        };
+        Ok(Shell {
+            clock,
+            state: node.publisher(STATE, qos::reliable())?,
+            imu: node.publisher(IMU, qos::sensor_data())?,
+            joint_states: node.publisher(JOINT_STATES, qos::sensor_data())?,
+            commands: node.subscription(VOLTAGE_COMMAND, qos::reliable())?,
+            disturbances: node.subscription(DISTURBANCE, qos::reliable())?,
+            node,
+            constants,
+            ready_printed: false,
+            publish_failures: 0,
+        })
+    }
+
+    pub fn log(&self, level: LogLevel, message: &str) {
+        self.node.log(level, message);
+    }
+
+    /// Prints the launcher's ready line once (stdout, flushed).
+    pub fn announce_ready(&mut self) {
+        if self.ready_printed {
+            return;
+        }
+        self.ready_printed = true;
+        let mut stdout = std::io::stdout().lock();
+        let _ = writeln!(stdout, "{READY_LINE_PREFIX} {}", self.node.name());
+        let _ = stdout.flush();
+        self.log(
+            LogLevel::Info,
+            "first voltage command received: loop connected",
+        );
+    }
+
+    /// Publishes `clock` (lockstep), then `state`, `imu` and `joint_states` for `state` at
+    /// `stamp`; `held_input` is the input the plant is under (for the accelerometer's `ẍ`).
+    pub fn publish_step(
+        &mut self,
+        simulator: &Simulator,
+        state: &State,
+        held_input: &PlantInput,
+        stamp: Time,
+    ) {
+        self.publish_clock_and_state(state, stamp);
+        let accel = outputs::axle_acceleration_m_s2(simulator, state, held_input);
+        let imu = outputs::imu(state, accel, self.constants.gravity_m_s2, stamp);
+        let imu_result = self.imu.publish(imu).map_err(|e| format!("{e:?}"));
+        self.check_publish(IMU, imu_result);
+        let joints = outputs::joint_states(state, self.constants.wheel_radius_m, stamp);
+        let joints_result = self
+            .joint_states
+            .publish(joints)
+            .map_err(|e| format!("{e:?}"));
+        self.check_publish(JOINT_STATES, joints_result);
+    }
+
+    /// `clock` (when this node publishes it) strictly before `state`, as the lockstep contract
+    /// says: a disturbance node answering the tick and a controller answering the state then
+    /// see the same `t_k`.
+    pub fn publish_clock_and_state(&mut self, state: &State, stamp: Time) {
+        if let Some(clock) = &self.clock {
+            let result = clock
+                .publish(Clock { clock: stamp })
+                .map_err(|e| format!("{e:?}"));
+            self.check_publish(CLOCK, result);
+        }
+        let result = self
+            .state
+            .publish(outputs::state_estimate(state, stamp))
+            .map_err(|e| format!("{e:?}"));
+        self.check_publish(STATE, result);
+    }
+
+    fn check_publish(&mut self, topic: &str, result: Result<(), String>) {
+        if let Err(error) = result {
+            self.publish_failures += 1;
+            // The first failure is what matters; the count goes into the summary.
+            if self.publish_failures == 1 {
+                self.log(
+                    LogLevel::Warn,
+                    &format!("publishing {topic} failed: {error} (further failures are counted)"),
+                );
+            }
+        }
+    }
+
+    pub fn publish_failures(&self) -> u64 {
+        self.publish_failures
+    }
+
+    /// Every voltage command waiting now, oldest first; undecodable ones are logged and dropped.
+    pub fn take_commands(&self) -> Vec<VoltageCommand> {
+        drain(&self.commands, VOLTAGE_COMMAND, &self.node)
+    }
+
+    /// Every disturbance waiting now, oldest first; undecodable ones are logged and dropped.
+    pub fn take_disturbances(&self) -> Vec<AppliedDisturbance> {
+        drain(&self.disturbances, DISTURBANCE, &self.node)
+    }
+}
+
+fn drain<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+    topic: &str,
+    node: &RosNode,
+) -> Vec<M> {
+    let mut samples = Vec::new();
+    for _ in 0..MAX_SAMPLES_PER_DRAIN {
+        match subscription.take() {
+            Ok(Some((message, _info))) => samples.push(message),
+            Ok(None) => break,
+            Err(error) => node.log(
+                LogLevel::Warn,
+                &format!("{topic}: a sample that does not decode was dropped: {error:?}"),
+            ),
+        }
+    }
+    samples
+}
+
+/// True when the fields of `disturbance` that reach the plant are all finite.
+pub fn disturbance_is_finite(disturbance: &AppliedDisturbance) -> bool {
+    [
+        disturbance.body_force,
+        disturbance.pitch_torque,
+        disturbance.voltage,
+    ]
+    .iter()
+    .all(|v| v.is_finite())
+}
