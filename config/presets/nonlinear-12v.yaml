@@ -13,6 +13,8 @@ controller:
   ros__parameters:
     strategy: lqr
     control_period_s: 0.001       # 1 kHz
+    run:                          # read by the controller node only
+      design_model: nonlinear          # the linear model the LQR and SMC are designed on
     voltage_limit_v: 12.0
     pd:                           # the LQR's static gain split into tilt PD + position loop
       kp: 111.4                   # V/rad
@@ -33,7 +35,7 @@ controller:
       k3: 374.0
       k4: 600.0
       boundary_layer: 5.0
-      switching_gain: 307.0       # V/s
+      switching_gain: 150.0       # V/s; |k1·B4|·K_D/δ = 147/s keeps the Euler step stable down to 200 Hz control
       integral_limit_rad_s: 1.0
       start_on_surface: true
       position_loop:

@@ -9,6 +9,8 @@ controller:
   ros__parameters:
     strategy: lqr
     control_period_s: 0.001       # 1 kHz
+    run:                          # read by the controller node only
+      design_model: paper-linear       # the linear model the LQR and SMC are designed on
     voltage_limit_v: 0.0          # 0 = no limit
     pd:                           # Table 3, eq. 7 without the integral: V = kp·e + kd·ė, e = −θ
       kp: 2.80                    # V/rad

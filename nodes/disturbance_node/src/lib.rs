@@ -79,9 +79,15 @@ impl Player {
         self.origin_s = now_s;
     }
 
-    /// The message for time `stamp`.
+    /// The message for time `stamp` (the profile's clock is the stamp).
     pub fn message_at(&self, stamp: Time) -> AppliedDisturbance {
-        let value = self.disturbance.value(stamp.as_secs_f64() - self.origin_s);
+        self.message_for(stamp.as_secs_f64(), stamp)
+    }
+
+    /// The message holding the profile's value at `profile_time_s`, stamped `stamp` (realtime:
+    /// the profile runs on time since start, the stamp is ROS wall-clock time).
+    pub fn message_for(&self, profile_time_s: f64, stamp: Time) -> AppliedDisturbance {
+        let value = self.disturbance.value(profile_time_s - self.origin_s);
         let injected = self.disturbance.injection.inject(value);
         AppliedDisturbance {
             header: Header::new(stamp, "base_link"),

@@ -109,7 +109,15 @@ fn run() -> Result<(), String> {
                 }
                 let now = Time::from_secs_f64(elapsed_s).unwrap_or_default();
                 answer_triggers(&mut player, now);
-                if publisher.publish(player.message_at(now)).is_err() {
+                let wall_clock = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .ok()
+                    .and_then(|d| Time::from_secs_f64(d.as_secs_f64()))
+                    .unwrap_or_default();
+                if publisher
+                    .publish(player.message_for(elapsed_s, wall_clock))
+                    .is_err()
+                {
                     node.log(LogLevel::Warn, "publishing the disturbance failed");
                 }
                 next += period;
