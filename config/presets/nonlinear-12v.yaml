@@ -4,6 +4,8 @@
 # so every controller is retuned, and each closes an outer position loop: on this plant, once
 # the tilt is held, ẋ neither grows nor decays, so x only comes back if fed back.
 # Sign convention: nodes/plant_sim/src/conventions.rs.
+# Both presets set the same keys, so that one replaces the other whole when files are stacked
+# (the controller node loads this one as its built-in defaults).
 plant_sim:
   ros__parameters:
     model: nonlinear
@@ -35,6 +37,7 @@ controller:
       k3: 374.0
       k4: 600.0
       boundary_layer: 5.0
+      reaching_rate_per_s: 0.0   # no proportional reaching term: the switching gain suffices
       switching_gain: 150.0       # V/s; |k1·B4|·K_D/δ = 147/s keeps the Euler step stable down to 200 Hz control
       integral_limit_rad_s: 1.0
       start_on_surface: true

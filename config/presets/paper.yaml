@@ -5,6 +5,7 @@ plant_sim:
   ros__parameters:
     model: paper-linear
     voltage_saturation: false
+    voltage_limit_v: 12.0         # unused while voltage_saturation is false
 controller:
   ros__parameters:
     strategy: lqr
@@ -16,6 +17,9 @@ controller:
       kp: 2.80                    # V/rad
       kd: 0.027                   # V·s/rad
       ki: 0.0
+      position_loop:              # off: the paper's PD regulates the tilt alone
+        kp_rad_per_m: 0.0
+        kd_rad_s_per_m: 0.0
     lqr:
       # Table 3's row K1..K4 = (0.10, 0.38, 15.00, 1.00). The paper labels it K, the symbol of
       # the gain in eq. 9, so this preset uses it as the gain: V5 = −K·x5 in eq. 5's coordinates
@@ -37,8 +41,16 @@ controller:
       # brings a disturbed S back to the surface.
       switching_gain: 0.03        # K_D, V/s
       reaching_rate_per_s: 100.0  # k
+      integral_limit_rad_s: 1.0
+      start_on_surface: true
+      position_loop:              # off, as in the paper
+        kp_rad_per_m: 0.0
+        kd_rad_s_per_m: 0.0
     flc:                          # Table 2 rules; sets and scales are not in the paper (see controller/src/flc.rs)
       rules: table2
       error_scale_per_rad: 5.0
       error_rate_scale_per_rad_s: 0.5
       output_scale_v: 12.0
+      position_loop:              # off, as in the paper
+        kp_rad_per_m: 0.0
+        kd_rad_s_per_m: 0.0

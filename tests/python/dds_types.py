@@ -6,7 +6,7 @@ final structs, encoded as plain CDR (XCDR1) like rmw does.
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
 
 
 @dataclass
@@ -127,3 +127,39 @@ class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntit
 class ParticipantEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
     gid: Gid = field(default_factory=Gid)
     node_entities_info_seq: sequence[NodeEntitiesInfo] = field(default_factory=list)
+
+
+# --- SetStrategy as rmw_cyclonedds puts it on the wire ------------------------------------
+# rmw_cyclonedds prefixes every request and reply payload with `cdds_request_header_t`
+# {uint64 guid; int64 seq} (the client's request-writer id and the request's sequence number;
+# the reply echoes both). Written as leading struct members, CDR places them exactly where the
+# framing puts them: 16 bytes, so the payload keeps its 8-byte alignment.
+
+@dataclass
+class SetStrategyRequestCyclone(IdlStruct, typename="balancebot_msgs::srv::dds_::SetStrategy_Request_"):
+    client_guid: uint64 = 0
+    sequence_number: int64 = 0
+    strategy: str = ""
+
+
+@dataclass
+class SetStrategyReplyCyclone(IdlStruct, typename="balancebot_msgs::srv::dds_::SetStrategy_Response_"):
+    client_guid: uint64 = 0
+    sequence_number: int64 = 0
+    success: bool = False
+    message: str = ""
+
+
+# --- Wrong layouts under the VoltageCommand type name (bad-input tests) ----------------------
+
+@dataclass
+class VoltageCommandHeaderOnly(IdlStruct, typename="balancebot_msgs::msg::dds_::VoltageCommand_"):
+    """A VoltageCommand cut short after its header: too short to decode."""
+    header: Header = field(default_factory=Header)
+
+
+@dataclass
+class VoltageCommandInt32(IdlStruct, typename="balancebot_msgs::msg::dds_::VoltageCommand_"):
+    """A different type under VoltageCommand's name: an int32 where the float64 voltage goes."""
+    header: Header = field(default_factory=Header)
+    code: int32 = 0

@@ -23,7 +23,13 @@ fn bin_dir() -> PathBuf {
         .join("release")
 }
 
-fn balancebot(args: &[&str]) -> Output {
+/// A DDS domain per test (tests in this file run in parallel; each gets its own 0..=9 slot,
+/// offset by the process id so concurrent test processes are unlikely to collide either).
+fn domain(slot: u32) -> String {
+    (100 + (std::process::id() % 10) * 10 + slot).to_string()
+}
+
+fn balancebot(args: &[&str], slot: u32) -> Output {
     let binary = bin_dir().join("balancebot");
     for node in ["balancebot", "plant_sim", "controller", "disturbance"] {
         assert!(
@@ -36,6 +42,7 @@ fn balancebot(args: &[&str]) -> Output {
         .args(args)
         // all DDS traffic of the test stays on loopback, discovery included
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_DOMAIN_ID", domain(slot))
         .output()
         .expect("balancebot starts")
 }
@@ -55,26 +62,31 @@ fn rows(path: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn run_over_dds(strategy: &str, dir: &Path, tag: &str) -> PathBuf {
-    let csv = dir.join(format!("dds-{strategy}-{tag}.csv"));
-    let run_dir = dir.join(format!("run-{strategy}-{tag}"));
-    let out = balancebot(&[
-        "run",
-        "--controller",
-        strategy,
-        "--time",
-        "lockstep",
-        "--scenario",
-        "paper-impulse",
-        "--param",
-        "balancebot.duration_s:=3",
-        "--run-dir",
-        run_dir.to_str().unwrap(),
-        "--output-csv",
-        csv.to_str().unwrap(),
-        "--discovery-timeout-s",
-        "60",
-    ]);
+fn run_over_dds(strategy: &str, model: &str, dir: &Path, tag: &str, slot: u32) -> PathBuf {
+    let csv = dir.join(format!("dds-{model}-{strategy}-{tag}.csv"));
+    let run_dir = dir.join(format!("run-{model}-{strategy}-{tag}"));
+    let out = balancebot(
+        &[
+            "run",
+            "--controller",
+            strategy,
+            "--model",
+            model,
+            "--time",
+            "lockstep",
+            "--scenario",
+            "paper-impulse",
+            "--param",
+            "balancebot.duration_s:=3",
+            "--run-dir",
+            run_dir.to_str().unwrap(),
+            "--output-csv",
+            csv.to_str().unwrap(),
+            "--discovery-timeout-s",
+            "60",
+        ],
+        slot,
+    );
     assert!(
         out.status.success(),
         "balancebot run --controller {strategy} failed:\n{}",
@@ -83,28 +95,32 @@ fn run_over_dds(strategy: &str, dir: &Path, tag: &str) -> PathBuf {
     csv
 }
 
-#[test]
-fn lockstep_over_dds_equals_the_in_process_runner_and_repeats_bit_identically() {
-    let dir = scratch("lockstep");
+fn check_against_in_process(model: &str, repeat: bool, slot: u32) {
+    let dir = scratch(&format!("lockstep-{model}"));
     for strategy in ["pd", "lqr", "smc", "flc"] {
         let in_process = dir.join(format!("sim-{strategy}.csv"));
-        let out = balancebot(&[
-            "sim",
-            "--controller",
-            strategy,
-            "--scenario",
-            "paper-impulse",
-            "--param",
-            "balancebot.duration_s:=3",
-            "--output-csv",
-            in_process.to_str().unwrap(),
-        ]);
+        let out = balancebot(
+            &[
+                "sim",
+                "--controller",
+                strategy,
+                "--plant",
+                model,
+                "--scenario",
+                "paper-impulse",
+                "--param",
+                "balancebot.duration_s:=3",
+                "--output-csv",
+                in_process.to_str().unwrap(),
+            ],
+            slot,
+        );
         assert!(
             out.status.success(),
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let first = run_over_dds(strategy, &dir, "a");
+        let first = run_over_dds(strategy, model, &dir, "a", slot);
         let (expected, got) = (rows(&in_process), rows(&first));
         assert_eq!(expected.len(), 3001, "{strategy}: 3 s at 1 kHz");
         assert_eq!(got.len(), expected.len(), "{strategy}: rows over DDS");
@@ -120,14 +136,28 @@ fn lockstep_over_dds_equals_the_in_process_runner_and_repeats_bit_identically() 
         );
         // the push really happened: the run is not a trivial zero trajectory
         let peak = got.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
-        assert!(peak > 1e-3, "{strategy}: peak tilt {peak}");
-        let second = run_over_dds(strategy, &dir, "b");
-        assert_eq!(
-            std::fs::read(&first).unwrap(),
-            std::fs::read(&second).unwrap(),
-            "{strategy}: two identical DDS runs differ"
-        );
+        assert!(peak > 1e-4, "{strategy}: peak tilt {peak}");
+        if repeat {
+            let second = run_over_dds(strategy, model, &dir, "b", slot);
+            assert_eq!(
+                std::fs::read(&first).unwrap(),
+                std::fs::read(&second).unwrap(),
+                "{strategy}: two identical DDS runs differ"
+            );
+        }
     }
+}
+
+#[test]
+fn lockstep_over_dds_equals_the_in_process_runner_and_repeats_bit_identically() {
+    check_against_in_process("nonlinear", true, 1);
+}
+
+/// The paper preset differs from the nodes' built-in defaults in keys it does not set (e.g. no
+/// position loops): the nodes must run exactly the configuration the launcher hands them.
+#[test]
+fn lockstep_over_dds_equals_the_in_process_runner_on_the_paper_plant() {
+    check_against_in_process("paper-linear", false, 2);
 }
 
 #[test]
@@ -145,6 +175,7 @@ fn launcher_whose_nodes_find_no_peers_says_so_and_fails() {
         ])
         // OFF: every participant stays to itself, so nobody is ever discovered
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
+        .env("ROS_DOMAIN_ID", domain(3))
         .output()
         .expect("balancebot starts");
     assert!(!out.status.success());

@@ -7,6 +7,12 @@
 //! reads the plant's stdout: its ready line says the loop is connected (the first command
 //! arrived), its exit says the run is over. Every node is local, so discovery stays on
 //! loopback (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`) unless the environment sets a range.
+//!
+//! Recording: unless told not to, the `recorder` node is started first and waited for (its
+//! ready line says it is subscribed), so no message of the run is missed; it is stopped last,
+//! after the nodes it records, so it sees their final messages and finishes the bag. It gets
+//! the run's provenance (scenario, controller, gains, plant parameters, git revision, the
+//! parameter files as attachments) through a provenance file.
 
 use crate::model;
 use crate::scenario::{self, Run};
@@ -47,6 +53,9 @@ pub struct LaunchOptions {
     pub discovery_timeout: Duration,
     /// Directory holding the node binaries (default: beside this executable).
     pub bin_dir: PathBuf,
+    /// Record the run into this bag folder (which must not exist or be empty); `None`: no
+    /// recording.
+    pub bag_dir: Option<PathBuf>,
 }
 
 /// The line the plant prints once the loop is connected.
@@ -76,6 +85,12 @@ pub fn run_id(setup: &Setup, strategy: Strategy) -> String {
         std::process::id()
     )
 }
+
+/// How long the recorder may take to subscribe.
+const RECORDER_READY_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// How long the recorder may take to finish its bag after SIGINT.
+const RECORDER_STOP_GRACE: Duration = Duration::from_secs(20);
 
 struct NodeProcess {
     name: &'static str,
@@ -260,19 +275,33 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
     if with_disturbance {
         nodes_to_start.insert(0, "disturbance");
     }
-    let mut processes: Vec<NodeProcess> = Vec::new();
-    let (lines_tx, lines_rx) = mpsc::channel::<String>();
+    let mut params_files = Vec::new();
     for name in &nodes_to_start {
         let params_file = options.run_dir.join(format!("{name}.params.yaml"));
         std::fs::write(&params_file, parameters.to_params_file(name))
             .map_err(|e| format!("{}: {e}", params_file.display()))?;
+        params_files.push(params_file);
+    }
+    let mut recorder = match &options.bag_dir {
+        Some(bag_dir) => Some(start_recorder(
+            setup,
+            options,
+            bag_dir,
+            onset_s,
+            &params_files,
+        )?),
+        None => None,
+    };
+    let mut processes: Vec<NodeProcess> = Vec::new();
+    let (lines_tx, lines_rx) = mpsc::channel::<String>();
+    for (name, params_file) in nodes_to_start.iter().zip(&params_files) {
         let is_plant = *name == "plant_sim";
         let stdout = if is_plant {
             Stdio::piped()
         } else {
             Stdio::null()
         };
-        match spawn(name, options, &params_file, stdout) {
+        match spawn(name, options, params_file, stdout) {
             Ok(mut process) => {
                 if is_plant && let Some(out) = process.child.stdout.take() {
                     let tx = lines_tx.clone();
@@ -290,16 +319,26 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
                 for p in &mut processes {
                     p.stop(Duration::from_secs(2));
                 }
+                if let Some(recorder) = &mut recorder {
+                    recorder.process.stop(RECORDER_STOP_GRACE);
+                }
                 return Err(e);
             }
         }
     }
     drop(lines_tx);
     let result = supervise(setup, options, &mut processes, &lines_rx);
-    let exit_codes: Vec<(&str, Option<i32>)> = processes
+    let mut exit_codes: Vec<(&str, Option<i32>)> = processes
         .iter_mut()
         .map(|p| (p.name, p.stop(Duration::from_secs(5))))
         .collect();
+    // last, so that it has seen every message of the nodes it records
+    if let Some(recorder) = &mut recorder {
+        exit_codes.push(("recorder", recorder.process.stop(RECORDER_STOP_GRACE)));
+    }
+    if let Some(recorder) = recorder {
+        processes.push(recorder.process);
+    }
     result?;
     for (name, code) in &exit_codes {
         if *code != Some(0) {
@@ -327,6 +366,165 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
         trajectory,
         disturbance_onset_s: onset_s,
         metrics,
+    })
+}
+
+/// The recorder, started and subscribed.
+struct Recorder {
+    process: NodeProcess,
+    /// Its stdout lines; held until it has exited, because a closed pipe would make its
+    /// final print fail.
+    _lines: mpsc::Receiver<String>,
+}
+
+/// The short-form entries every bag of a run carries (the `balancebot` metadata record).
+pub fn provenance_entries(
+    setup: &Setup,
+    options: &LaunchOptions,
+    disturbance_onset_s: f64,
+) -> Vec<(String, String)> {
+    let scenario = Path::new(&setup.scenario)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| setup.scenario.clone());
+    let mut entries = vec![
+        (
+            "controller".to_string(),
+            options.strategy.name().to_string(),
+        ),
+        ("scenario".into(), scenario),
+        ("scenario_source".into(), setup.scenario.clone()),
+        ("preset".into(), setup.preset.clone()),
+        ("time_mode".into(), options.time.name().to_string()),
+        (
+            "software_version".into(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        (
+            "plant_model".into(),
+            crate::setup::model_name(setup.plant.model).to_string(),
+        ),
+        ("plant_parameters".into(), format!("{:?}", setup.plant)),
+        (
+            "controller_config".into(),
+            format!("{:?}", setup.controller),
+        ),
+        ("disturbance".into(), format!("{:?}", setup.disturbance)),
+        (
+            "disturbance_onset_s".into(),
+            disturbance_onset_s.to_string(),
+        ),
+        ("duration_s".into(), setup.run.duration_s.to_string()),
+    ];
+    if let Some(revision) = git_revision(&options.bin_dir) {
+        entries.push(("git_revision".into(), revision));
+    }
+    entries
+}
+
+/// `BALANCEBOT_GIT_REVISION`, else `git rev-parse HEAD` (read-only) of the current directory,
+/// else of the binaries' directory (a build inside the checkout).
+fn git_revision(bin_dir: &Path) -> Option<String> {
+    if let Ok(revision) = std::env::var("BALANCEBOT_GIT_REVISION") {
+        return Some(revision);
+    }
+    [Path::new("."), bin_dir].into_iter().find_map(|dir| {
+        let output = Command::new("git")
+            .arg("-C")
+            .arg(dir)
+            .args(["rev-parse", "HEAD"])
+            .stderr(Stdio::null())
+            .output()
+            .ok()?;
+        let revision = String::from_utf8(output.stdout).ok()?.trim().to_string();
+        (output.status.success() && !revision.is_empty()).then_some(revision)
+    })
+}
+
+/// A YAML double-quoted scalar (JSON string syntax is valid YAML).
+fn yaml_string(text: &str) -> String {
+    serde_json::to_string(text).unwrap_or_else(|_| "''".into())
+}
+
+/// Writes the recorder's parameter and provenance files, starts it and waits for its ready
+/// line.
+fn start_recorder(
+    setup: &Setup,
+    options: &LaunchOptions,
+    bag_dir: &Path,
+    disturbance_onset_s: f64,
+    attachments: &[PathBuf],
+) -> Result<Recorder, String> {
+    let provenance_path = options.run_dir.join("provenance.yaml");
+    let mut text = String::from("entries:\n");
+    for (key, value) in provenance_entries(setup, options, disturbance_onset_s) {
+        text.push_str(&format!("  {key}: {}\n", yaml_string(&value)));
+    }
+    text.push_str("attachments:\n");
+    let scenario_file = Path::new(&setup.scenario);
+    let files = attachments
+        .iter()
+        .map(PathBuf::as_path)
+        .chain(scenario_file.is_file().then_some(scenario_file));
+    for file in files {
+        text.push_str(&format!(
+            "  - {}\n",
+            yaml_string(&file.display().to_string())
+        ));
+    }
+    std::fs::write(&provenance_path, text)
+        .map_err(|e| format!("{}: {e}", provenance_path.display()))?;
+    let params_path = options.run_dir.join("recorder.params.yaml");
+    let params = format!(
+        "recorder:\n  ros__parameters:\n    run:\n      bag_path: {}\n      use_sim_time: {}\n      provenance_file: {}\n",
+        yaml_string(&bag_dir.display().to_string()),
+        options.time == TimeMode::Lockstep,
+        yaml_string(&provenance_path.display().to_string()),
+    );
+    std::fs::write(&params_path, params).map_err(|e| format!("{}: {e}", params_path.display()))?;
+    let mut process = spawn("recorder", options, &params_path, Stdio::piped())?;
+    let Some(stdout) = process.child.stdout.take() else {
+        process.stop(RECORDER_STOP_GRACE);
+        return Err("the recorder's stdout is not readable".into());
+    };
+    let (tx, rx) = mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let started = Instant::now();
+    loop {
+        match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(line) if line.starts_with(READY_PREFIX) => break,
+            Ok(line) => eprintln!("[recorder] {line}"),
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                let tail = process.log_tail();
+                process.stop(Duration::from_secs(1));
+                return Err(format!(
+                    "the recorder stopped before it was ready; its last log lines:\n    {tail}"
+                ));
+            }
+        }
+        if started.elapsed() > RECORDER_READY_TIMEOUT {
+            process.stop(RECORDER_STOP_GRACE);
+            return Err(format!(
+                "the recorder was not ready within {} s",
+                RECORDER_READY_TIMEOUT.as_secs()
+            ));
+        }
+    }
+    eprintln!(
+        "balancebot run: recorder ready after {:.2} s, recording into {}",
+        started.elapsed().as_secs_f64(),
+        bag_dir.display()
+    );
+    Ok(Recorder {
+        process,
+        _lines: rx,
     })
 }
 

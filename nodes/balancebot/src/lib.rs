@@ -4,9 +4,12 @@
 
 pub mod analyze;
 pub mod bag_record;
+pub mod compare;
 pub mod launch;
 pub mod metrics;
 pub mod model;
+pub mod plot;
+pub mod replay;
 pub mod report;
 pub mod runner;
 pub mod scenario;

@@ -92,7 +92,8 @@ enum Command {
         /// Override one parameter, e.g. `controller.pd.kp:=3.0`.
         #[arg(long = "param", short = 'p', value_name = "NODE.KEY:=VALUE")]
         params: Vec<String>,
-        /// Folder for the run's parameter files, node logs and trajectory (default bags/<run-id>/run).
+        /// Folder for the run's parameter files, node logs and trajectory (default bags/<run-id>.run,
+        /// beside the bag folder bags/<run-id>).
         #[arg(long, value_name = "DIR")]
         run_dir: Option<PathBuf>,
         /// How long the nodes may take to connect, s.
@@ -104,6 +105,66 @@ enum Command {
         /// Output format of the metric table.
         #[arg(long, value_enum, default_value = "markdown")]
         format: report::Format,
+        /// Record the run into this bag folder (default: bags/<run-id>, or DIR/bag with
+        /// --run-dir DIR).
+        #[arg(long, value_name = "DIR")]
+        bag: Option<PathBuf>,
+        /// Do not start the recorder (no bag).
+        #[arg(long)]
+        no_record: bool,
+    },
+    /// Publish a bag's messages onto DDS with their recorded timing, as `ros2 bag play` does
+    /// (QoS per topic from the bag's offered_qos_profiles; only balancebot's message types).
+    Replay {
+        /// Bag folder or .mcap file.
+        #[arg(value_name = "BAG")]
+        bag: PathBuf,
+        /// Playback speed factor.
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Skip this much of the bag's start, s.
+        #[arg(long, default_value_t = 0.0)]
+        start_offset: f64,
+        /// Play again from the start after the end, until interrupted.
+        #[arg(long = "loop")]
+        repeat: bool,
+        /// Only these topics.
+        #[arg(long, num_args = 1..)]
+        topics: Vec<String>,
+        /// Publish /clock from the messages' log times.
+        #[arg(long)]
+        clock: bool,
+        /// Before playing, wait up to this long for every topic to have a subscriber, s.
+        #[arg(long, default_value_t = 0.0)]
+        wait_for_subscribers_s: f64,
+        /// Lockstep, as plant_sim drives a controller: ignore the recorded timing and send each
+        /// /state once /voltage_command has answered the previous one (reproducible under load).
+        #[arg(long)]
+        lockstep: bool,
+    },
+    /// The paper's four-controller comparison as a report folder: runs PD, LQR, SMC and FLC
+    /// (over DDS with the node processes, lockstep, or --in-process: the same numbers), prints
+    /// Tables 4-5 beside the paper's values and writes report.md, table4_x.csv,
+    /// table5_theta.csv and the plots (θ(t), x(t) as in Fig. 12, and V(t); SVG and PNG).
+    /// Over DDS it needs the node binaries beside this one: `cargo build --release --workspace`.
+    Compare {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Run in this process instead of over DDS (no node binaries needed).
+        #[arg(long)]
+        in_process: bool,
+        /// Report folder (default bags/compare-<scenario>-<plant>-<UTC timestamp>).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Output format of the tables printed on stdout (report.md is always markdown).
+        #[arg(long, value_enum, default_value = "markdown")]
+        format: report::Format,
+        /// How long the nodes of one run may take to connect, s.
+        #[arg(long, default_value_t = 20.0)]
+        discovery_timeout_s: f64,
+        /// No progress bar (it is off anyway when stderr is not a terminal).
+        #[arg(long)]
+        quiet: bool,
     },
     /// Response metrics of θ(t), x(t) and V(t) recorded in rosbag2 bags (folders or .mcap files,
     /// written by balancebot or by `ros2 bag record`).
@@ -310,6 +371,8 @@ fn run(command: Command) -> Result<(), String> {
             discovery_timeout_s,
             output_csv,
             format,
+            bag,
+            no_record,
         } => {
             if plant == PlantSide::Hw {
                 return Err("--plant hw needs the hw_bridge node, which is not built yet (see the hardware-bridge issue)".into());
@@ -323,17 +386,23 @@ fn run(command: Command) -> Result<(), String> {
             };
             let setup = setup::load(&choices).map_err(|e| e.to_string())?;
             let strategy = controller.strategy();
-            let run_dir = run_dir.unwrap_or_else(|| {
-                PathBuf::from("bags")
-                    .join(balancebot::launch::run_id(&setup, strategy))
-                    .join("run")
-            });
+            let run_id = balancebot::launch::run_id(&setup, strategy);
+            // the bag folder holds only what rosbag2 writes; the run's other files go beside it
+            let bag = match (&bag, &run_dir) {
+                _ if no_record => None,
+                (Some(bag), _) => Some(bag.clone()),
+                (None, Some(dir)) => Some(dir.join("bag")),
+                (None, None) => Some(PathBuf::from("bags").join(&run_id)),
+            };
+            let run_dir =
+                run_dir.unwrap_or_else(|| PathBuf::from("bags").join(format!("{run_id}.run")));
             let options = balancebot::launch::LaunchOptions {
                 strategy,
                 time,
                 run_dir: run_dir.clone(),
                 discovery_timeout: std::time::Duration::from_secs_f64(discovery_timeout_s.max(0.1)),
                 bin_dir: balancebot::launch::default_bin_dir(),
+                bag_dir: bag.clone(),
             };
             let run = balancebot::launch::launch(&setup, &options)?;
             if let Some(path) = output_csv {
@@ -345,6 +414,65 @@ fn run(command: Command) -> Result<(), String> {
                 report::render(&setup, std::slice::from_ref(&run), format)?
             );
             eprintln!("balancebot run: files in {}", run_dir.display());
+            if let Some(bag) = bag {
+                eprintln!("balancebot run: bag {}", bag.display());
+            }
+            Ok(())
+        }
+        Command::Replay {
+            bag,
+            rate,
+            start_offset,
+            repeat,
+            topics,
+            clock,
+            wait_for_subscribers_s,
+            lockstep,
+        } => balancebot::replay::replay(&balancebot::replay::ReplayOptions {
+            bag,
+            rate,
+            start_offset_s: start_offset,
+            repeat,
+            topics,
+            clock,
+            wait_for_subscribers_s,
+            lockstep,
+            bin_dir: balancebot::launch::default_bin_dir(),
+        }),
+        Command::Compare {
+            config,
+            in_process,
+            out,
+            format,
+            discovery_timeout_s,
+            quiet,
+        } => {
+            use balancebot::compare::{self, CompareOptions, Transport};
+            let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
+            let transport = if in_process {
+                Transport::InProcess
+            } else {
+                Transport::Dds {
+                    bin_dir: balancebot::launch::default_bin_dir(),
+                    discovery_timeout: std::time::Duration::from_secs_f64(
+                        discovery_timeout_s.max(0.1),
+                    ),
+                }
+            };
+            let options = CompareOptions {
+                transport,
+                out_dir: out.unwrap_or_else(|| compare::default_out_dir(&setup)),
+                progress: !quiet,
+                command_line: std::env::args()
+                    .skip(1)
+                    .fold("balancebot".to_string(), |line, a| line + " " + &a),
+            };
+            let comparison = compare::compare(&setup, &options)?;
+            print!("{}", report::render(&setup, &comparison.runs, format)?);
+            eprintln!(
+                "balancebot compare: report in {}",
+                comparison.out_dir.join("report.md").display()
+            );
             Ok(())
         }
         Command::Model { config, json } => {

@@ -288,3 +288,25 @@ fn flc_surface_exports_csv_and_svg() {
     );
     assert!(svg.trim_end().ends_with("</svg>"));
 }
+
+/// The presets set the same keys, so stacking one file over another (the controller node loads
+/// `nonlinear-12v` as its built-in defaults) replaces it whole instead of leaking, say, a tuned
+/// position loop into the paper's controller.
+#[test]
+fn presets_set_the_same_keys() {
+    let keys = |text: &str, node: &str| {
+        let mut set = params::ParameterSet::new();
+        set.load_str(text, "preset").unwrap();
+        set.keys(node)
+    };
+    let paper = include_str!("../../../config/presets/paper.yaml");
+    let tuned = include_str!("../../../config/presets/nonlinear-12v.yaml");
+    for node in ["controller", "plant_sim"] {
+        assert_eq!(
+            keys(paper, node),
+            keys(tuned, node),
+            "{node} keys differ between the presets"
+        );
+    }
+    assert!(keys(paper, "controller").contains(&"pd.position_loop.kp_rad_per_m".to_string()));
+}

@@ -58,6 +58,8 @@ pub fn run() -> Result<bool, String> {
     }
     let stop = rosnode::stop_flag().map_err(|e| format!("signal handlers: {e}"))?;
     let mut setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
+    // Built-in defaults under any parameter file, as ROS 2 declared defaults are: the presets
+    // set the same keys (a test checks), so a file that names a preset replaces them all.
     setup
         .parameters
         .load_str(

@@ -293,6 +293,11 @@ impl ParameterSet {
         Ok(value)
     }
 
+    /// The dotted keys set for `node` (wildcard section and its own), sorted.
+    pub fn keys(&self, node: &str) -> Vec<String> {
+        self.merged(node).into_keys().collect()
+    }
+
     /// The merged parameters of `node` (wildcard section, then its own) as one ROS 2 parameter
     /// file holding a single section for it: what a launcher hands a node process as
     /// `--params-file`, so the node sees exactly the configuration the launcher resolved.

@@ -1,0 +1,691 @@
+//! Faults of the real node processes over loopback DDS, in realtime mode (wall clock, 1 kHz):
+//!
+//! 1. the controller is SIGKILLed: the plant's watchdog zeroes the voltage within
+//!    `run.command_timeout_s` (+ one period) of the last command, and says so on stderr;
+//! 2. PD → LQR → SMC → FLC switched through `controller/set_strategy` in one run, under a
+//!    sinusoidal push (see [`Pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
+//!    the law's own step, measured away from the switches);
+//! 3. a peer publishes non-finite voltage commands: the plant rejects them, logs it, and its
+//!    state stays finite while the loop goes on.
+//!
+//! Every test has a ROS_DOMAIN_ID of its own and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; the
+//! children are killed on every path (drop guard) and every wait has a timeout. The tests take
+//! a process-wide lock: they measure timing, and three 1 kHz loop pairs at once on a shared
+//! 2-core machine would measure the machine instead.
+//!
+//! Needs the release binaries: `cargo build --release --workspace --bins`
+//! (`BALANCEBOT_BIN_DIR` overrides where they are looked for).
+
+use balancebot_msgs::{
+    AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
+    StateEstimate, VoltageCommand,
+};
+use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+const PERIOD_S: f64 = 0.001;
+/// Discovery plus start-up on a loaded machine.
+const READY_TIMEOUT: Duration = Duration::from_secs(60);
+const EXIT_TIMEOUT: Duration = Duration::from_secs(30);
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+fn bin_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("BALANCEBOT_BIN_DIR") {
+        return PathBuf::from(dir);
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
+        .join("release")
+}
+
+/// A domain per test, away from 0 and from the ranges the other suites derive from their pid
+/// in the same way (they may run at the same time as this binary).
+fn domain(offset: u32) -> u16 {
+    (100 + (std::process::id() * 7 + 3 + offset) % 120) as u16
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("balancebot-faults-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A node process with stdout and stderr in files; killed (and reaped) when dropped.
+struct Proc {
+    name: String,
+    child: Child,
+    stdout: PathBuf,
+    stderr: PathBuf,
+}
+
+impl Proc {
+    fn spawn(binary: &str, dir: &Path, domain: u16, args: &[&str]) -> Proc {
+        let path = bin_dir().join(binary);
+        assert!(
+            path.exists(),
+            "{} missing: run `cargo build --release --workspace --bins` first",
+            path.display()
+        );
+        let stdout = dir.join(format!("{binary}.out"));
+        let stderr = dir.join(format!("{binary}.err"));
+        let child = Command::new(&path)
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("RMW_IMPLEMENTATION")
+            .env_remove("ROS_STATIC_PEERS")
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&stdout).unwrap())
+            .stderr(std::fs::File::create(&stderr).unwrap())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", path.display()));
+        Proc {
+            name: binary.to_string(),
+            child,
+            stdout,
+            stderr,
+        }
+    }
+
+    fn stdout(&self) -> String {
+        std::fs::read_to_string(&self.stdout).unwrap_or_default()
+    }
+
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+
+    /// Waits until stdout has a line starting with `prefix`; fails if the process exits first.
+    fn wait_for_line(&mut self, prefix: &str, timeout: Duration) -> Instant {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if self.stdout().lines().any(|l| l.starts_with(prefix)) {
+                return Instant::now();
+            }
+            if let Some(status) = self.child.try_wait().unwrap() {
+                panic!(
+                    "{} exited ({status}) before printing '{prefix}':\n{}",
+                    self.name,
+                    self.stderr()
+                );
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{}: no '{prefix}' within {timeout:?}\nstderr:\n{}",
+                self.name,
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn signal(&self, signal: &str) {
+        let sent = Command::new("kill")
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(sent.success(), "kill -{signal} {}", self.name);
+    }
+
+    fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{} did not exit within {timeout:?}",
+                self.name
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// `t, x, x_dot, theta, theta_dot, voltage` rows of the plant's trajectory CSV.
+fn rows(path: &Path) -> Vec<[f64; 6]> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("trajectory {}: {e}", path.display()));
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x,x_dot,theta,theta_dot,voltage"));
+    lines
+        .map(|line| {
+            let values: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+            values.try_into().unwrap()
+        })
+        .collect()
+}
+
+fn plant_args(csv: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = [
+        "--ros-args",
+        "-p",
+        "run.time_mode:=realtime",
+        "-p",
+        "run.control_period_s:=0.001",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.push("-p".into());
+    args.push(format!("run.trajectory_csv:={}", csv.display()));
+    for arg in extra {
+        args.push("-p".into());
+        args.push(arg.to_string());
+    }
+    args
+}
+
+fn refs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
+fn peer(name: &str, domain: u16) -> RosNode {
+    let setup = NodeSetup {
+        name: name.to_string(),
+        namespace: "/".to_string(),
+        dds: DdsConfig::localhost(domain),
+        service_framing: ServiceFraming::Enhanced,
+        parameters: params::ParameterSet::new(),
+    };
+    RosNode::new(setup, &RosArgs::default()).expect("test peer node")
+}
+
+/// Keeps the robot busy: a peer publishing `disturbance` with a 1 Hz sinusoidal body force
+/// of `amplitude_n` every 5 ms once [`Pusher::start`] is called (the realtime plant holds a
+/// disturbance for its watchdog time). Why: a realtime plant integrates from its start, before
+/// any controller is connected, so a run cannot start tilted (0.05 rad falls past the
+/// controller's 0.8 rad limit in ~0.2 s, discovery takes ~0.5-1 s); it starts upright, where
+/// every law commands exactly 0 V, and this force gives the controller something to do.
+struct Pusher {
+    go: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Pusher {
+    /// Creates the peer now (so that discovery runs in parallel with the nodes'), idle.
+    fn new(domain: u16, amplitude_n: f64) -> Pusher {
+        let go = Arc::new(AtomicBool::new(false));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (go_t, stop_t) = (Arc::clone(&go), Arc::clone(&stop));
+        let thread = std::thread::spawn(move || {
+            let mut node = peer("pusher", domain);
+            let publisher = node
+                .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
+                .unwrap();
+            let mut started = None;
+            while !stop_t.load(Ordering::Relaxed) {
+                if go_t.load(Ordering::Relaxed) {
+                    let t = started
+                        .get_or_insert_with(Instant::now)
+                        .elapsed()
+                        .as_secs_f64();
+                    let force = amplitude_n * (2.0 * std::f64::consts::PI * t).sin();
+                    let _ = publisher.publish(AppliedDisturbance {
+                        injection: "body-force".into(),
+                        value: force,
+                        body_force: force,
+                        ..AppliedDisturbance::default()
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        Pusher {
+            go,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn start(&self) {
+        self.go.store(true, Ordering::Relaxed);
+    }
+}
+
+impl Drop for Pusher {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn epoch_s(at: SystemTime) -> f64 {
+    at.duration_since(UNIX_EPOCH).unwrap().as_secs_f64()
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. watchdog
+
+#[test]
+fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_period() {
+    let _serial = serial();
+    const TIMEOUT_S: f64 = 0.05;
+    // The watchdog compares the wall-clock instants at which the plant's loop *took* the
+    // commands; the CSV's times are the cycles' deadlines. The two differ by how late the
+    // loop woke up, which on this shared machine can be a few periods now and then.
+    // 10 ms: far below "held on" (the plant would apply the last command until stopped, 1 s)
+    // and the check below bounds the hold from beneath as well.
+    const SCHEDULING_SLACK_S: f64 = 0.010;
+    let dir = scratch("watchdog");
+    let domain = domain(0);
+    let csv = dir.join("plant.csv");
+    let pusher = Pusher::new(domain, 1.0);
+    let args = plant_args(&csv, &[&format!("run.command_timeout_s:={TIMEOUT_S}")]);
+    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    let mut controller = Proc::spawn(
+        "controller",
+        &dir,
+        domain,
+        &["--ros-args", "-p", "run.time_mode:=realtime"],
+    );
+    plant.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
+    pusher.start();
+    std::thread::sleep(Duration::from_millis(1500));
+    controller.signal("KILL");
+    let killed = controller.wait(EXIT_TIMEOUT);
+    assert!(!killed.success(), "the controller was SIGKILLed: {killed}");
+    std::thread::sleep(Duration::from_millis(1000));
+    plant.signal("INT");
+    let exit = plant.wait(EXIT_TIMEOUT);
+    assert!(exit.success(), "plant_sim: {exit}\n{}", plant.stderr());
+
+    let rows = rows(&csv);
+    let voltage = |r: &[f64; 6]| r[5];
+    let first = rows
+        .iter()
+        .position(|r| voltage(r) != 0.0)
+        .expect("the controller never commanded a non-zero voltage");
+    let last = rows.iter().rposition(|r| voltage(r) != 0.0).unwrap();
+    // The last command held: the run of identical voltages that ends at `last`. While the
+    // controller runs, every period brings a new state and so a new command.
+    let mut held_from = last;
+    while held_from > first && voltage(&rows[held_from - 1]) == voltage(&rows[last]) {
+        held_from -= 1;
+    }
+    let last_command_t = rows[held_from][0];
+    let zeroed_t = rows[last][0] + PERIOD_S;
+    let hold_s = rows[last][0] - last_command_t;
+    let controlled_s = last_command_t - rows[first][0];
+    eprintln!(
+        "first command at t = {:.4} s, last at {last_command_t:.4} s (controlled {controlled_s:.3} s), \
+         held {:.1} ms, zero from {zeroed_t:.4} s to {:.4} s",
+        rows[first][0],
+        hold_s * 1e3,
+        rows.last().unwrap()[0]
+    );
+
+    // Before the kill the loop really was closed: non-zero, changing voltages for ~1.5 s
+    // (otherwise a zero voltage afterwards would prove nothing).
+    // (The first non-zero command answers the first push, which follows the ready line by
+    // the pusher's discovery, so a little less than 1.5 s is fine.)
+    assert!(
+        (0.8..4.0).contains(&controlled_s),
+        "the last command came {controlled_s} s after the first; the kill was 1.5 s after it"
+    );
+    let before = &rows[first..held_from];
+    let non_zero = before.iter().filter(|r| voltage(r) != 0.0).count();
+    assert!(
+        non_zero as f64 >= 0.95 * before.len() as f64,
+        "{non_zero} of {} rows non-zero before the kill",
+        before.len()
+    );
+    let changes = before.windows(2).filter(|w| w[0][5] != w[1][5]).count();
+    assert!(
+        changes as f64 >= 0.8 * before.len() as f64,
+        "the voltage changed in only {changes} of {} periods before the kill",
+        before.len()
+    );
+    // The watchdog: the last command is held for the timeout (not zeroed early, not held on).
+    assert!(
+        hold_s <= TIMEOUT_S + PERIOD_S + SCHEDULING_SLACK_S,
+        "the last command was applied for {:.1} ms, watchdog {:.0} ms",
+        hold_s * 1e3,
+        TIMEOUT_S * 1e3
+    );
+    assert!(
+        hold_s >= TIMEOUT_S - PERIOD_S - SCHEDULING_SLACK_S,
+        "the voltage was zeroed after only {:.1} ms",
+        hold_s * 1e3
+    );
+    // ... and the plant went on at zero volts until it was stopped ~1 s later.
+    assert!(rows[last + 1..].iter().all(|r| voltage(r) == 0.0));
+    let zero_for_s = rows.last().unwrap()[0] - zeroed_t;
+    assert!(zero_for_s > 0.5, "only {zero_for_s} s at zero volts");
+    assert!(rows.iter().flatten().all(|v| v.is_finite()));
+    let stderr = plant.stderr();
+    assert!(
+        stderr.contains("watchdog: no command for") && stderr.contains("voltage zeroed"),
+        "plant_sim stderr:\n{stderr}"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. bumpless switching in realtime
+
+/// What the controller node documents (nodes/controller_node/src/switching.rs, "Bumpless
+/// transfer"): after a switch the transfer adds at most |c|·(1 − exp(−T/τ)) to the new law's
+/// own per-period step, with |c| ≤ 2·voltage_limit_v. T = 1 ms, τ = 0.1 s (the node's default
+/// run.bumpless_time_constant_s), 12 V: 0.239 V.
+fn documented_transfer_bound_v() -> f64 {
+    2.0 * 12.0 * (1.0 - (-PERIOD_S / 0.1f64).exp())
+}
+
+struct SwitchPeer {
+    _node: RosNode,
+    client: Client<SetStrategyRequest, SetStrategyResponse>,
+    status: rosnode::Subscription<ControllerStatus>,
+    states: rosnode::Subscription<StateEstimate>,
+}
+
+impl SwitchPeer {
+    fn call(&mut self, strategy: &str) -> SetStrategyResponse {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline {
+            // Re-sent until answered: a request written before the service matched is lost.
+            self.client
+                .send_request(SetStrategyRequest {
+                    strategy: strategy.to_string(),
+                })
+                .expect("send request");
+            let sent = Instant::now();
+            while sent.elapsed() < Duration::from_secs(1) {
+                if let Ok(Some((_id, response))) = self.client.receive_response() {
+                    return response;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        panic!("no SetStrategy response for {strategy} within 30 s");
+    }
+
+    /// The first status that reports `strategy` active (no safety cutoff), within 10 s.
+    fn status_with(&mut self, strategy: &str) -> ControllerStatus {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            match rosnode::receive(&self.status, Duration::from_millis(50)) {
+                Ok(Some(status)) if status.strategy == strategy && status.active => {
+                    return status;
+                }
+                Ok(_) => {}
+                Err(e) => panic!("status did not decode: {e:?}"),
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no active /controller/status with strategy {strategy} within 10 s"
+            );
+        }
+    }
+}
+
+#[test]
+fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_step() {
+    let _serial = serial();
+    const TILT_LIMIT_RAD: f64 = 0.2;
+    let dir = scratch("switching");
+    let domain = domain(1);
+    let csv = dir.join("plant.csv");
+    let args = plant_args(
+        &csv,
+        &[
+            "model:=nonlinear",
+            "voltage_saturation:=true",
+            "voltage_limit_v:=12.0",
+            "run.command_timeout_s:=0.05",
+        ],
+    );
+    // 0.3 N: enough to keep every law working (non-zero, changing voltages at each switch),
+    // small enough that the FLC rides out the stale-state holds a loaded machine causes
+    // (with 1 N it fell once in three runs, ~0.8 s after a 66 ms command gap).
+    let pusher = Pusher::new(domain, 0.3);
+    let mut node = peer("switch_test", domain);
+    let client = node.client::<SetStrategy>(topics::SET_STRATEGY).unwrap();
+    let status = node
+        .subscription::<ControllerStatus>(topics::CONTROLLER_STATUS, qos::status())
+        .unwrap();
+    let states = node
+        .subscription::<StateEstimate>(topics::STATE, qos::reliable())
+        .unwrap();
+    let mut peer = SwitchPeer {
+        _node: node,
+        client,
+        status,
+        states,
+    };
+    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    // The nonlinear-12v preset is the controller's built-in default; PD first.
+    let mut controller = Proc::spawn(
+        "controller",
+        &dir,
+        domain,
+        &[
+            "--ros-args",
+            "-p",
+            "run.time_mode:=realtime",
+            "-p",
+            "strategy:=pd",
+            "-p",
+            "run.service_framing:=enhanced",
+        ],
+    );
+    let ready = plant.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
+    pusher.start();
+    peer.status_with("pd");
+    // One state sample ties the plant's time (CSV) to the system time: its stamp is the
+    // plant's start time plus its plant time, and its tilt identifies its CSV row.
+    let anchor = match rosnode::receive(&peer.states, Duration::from_secs(10)) {
+        Ok(Some(state)) => state,
+        Ok(None) => panic!("no state from plant_sim"),
+        Err(e) => panic!("state did not decode: {e:?}"),
+    };
+    let mut switches = Vec::new();
+    for (i, strategy) in ["lqr", "smc", "flc"].into_iter().enumerate() {
+        let at = ready + Duration::from_secs(i as u64 + 1);
+        std::thread::sleep(at.saturating_duration_since(Instant::now()));
+        let sent = epoch_s(SystemTime::now());
+        let response = peer.call(strategy);
+        let answered = epoch_s(SystemTime::now());
+        assert!(response.success, "{strategy}: {}", response.message);
+        peer.status_with(strategy);
+        switches.push((strategy, sent, answered));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    let status = peer.status_with("flc");
+    assert_eq!(status.rejected_inputs, 0, "{status:?}");
+    // The plant first, so that the controller's 0 V at its exit never reaches the CSV.
+    drop(pusher);
+    plant.signal("INT");
+    assert!(plant.wait(EXIT_TIMEOUT).success(), "{}", plant.stderr());
+    controller.signal("TERM");
+    assert!(controller.wait(EXIT_TIMEOUT).success());
+
+    let rows = rows(&csv);
+    let anchor_row = rows
+        .iter()
+        .find(|r| {
+            r[3].to_bits() == anchor.tilt.to_bits() && r[1].to_bits() == anchor.position.to_bits()
+        })
+        .expect("the anchor state is a row of the CSV");
+    let start_epoch_s = anchor.header.stamp.as_secs_f64() - anchor_row[0];
+    let first = rows.iter().position(|r| r[5] != 0.0).expect("no command");
+    let max_tilt = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
+    assert!(max_tilt < TILT_LIMIT_RAD, "|tilt| reached {max_tilt} rad");
+    assert!(rows.iter().flatten().all(|v| v.is_finite()));
+
+    // The voltage step per control period between consecutive rows (a row after a missed
+    // plant deadline spans several periods; its step is shared out over them).
+    let step = |r: usize| {
+        let periods = ((rows[r][0] - rows[r - 1][0]) / PERIOD_S).round().max(1.0);
+        (rows[r][5] - rows[r - 1][5]).abs() / periods
+    };
+    // Around a switch: from just before the request went out to one transfer time constant
+    // after its answer (the offset has decayed to 1/e by then).
+    let windows: Vec<(f64, f64)> = switches
+        .iter()
+        .map(|&(_, sent, answered)| (sent - start_epoch_s - 0.005, answered - start_epoch_s + 0.1))
+        .collect();
+    let in_window = |t: f64| windows.iter().any(|&(a, b)| (a..=b).contains(&t));
+    // Exact 0 V rows are safety holds, not a law's output: the controller's stale-state
+    // cutoff (newest state > 5 periods old) and the plant's watchdog, both of which a loaded
+    // shared machine triggers now and then. Steps into or out of them are left out (they are
+    // counted and printed); after one the controller restarts bumplessly from 0 V, so the
+    // following τ is transfer, not the law's own step, and stays out of the baseline too.
+    let zero_times: Vec<f64> = rows[first..]
+        .iter()
+        .filter(|r| r[5] == 0.0)
+        .map(|r| r[0])
+        .collect();
+    let holds = |r: usize| rows[r][5] == 0.0 || rows[r - 1][5] == 0.0;
+    let after_hold = |t: f64| zero_times.iter().any(|&z| (z..=z + 0.1).contains(&t));
+    // The law's own step: away from the switches and holds, after the first 0.2 s of control.
+    let settled_from = rows[first][0] + 0.2;
+    let baseline_v = (first + 1..rows.len())
+        .filter(|&r| rows[r][0] >= settled_from && !in_window(rows[r][0]))
+        .filter(|&r| !holds(r) && !after_hold(rows[r][0]))
+        .map(step)
+        .fold(0.0, f64::max);
+    eprintln!(
+        "{} rows, {} of them 0 V holds after the first command",
+        rows.len(),
+        zero_times.len()
+    );
+    // The docs bound the transfer's addition to the new law's own step, so the two add up.
+    // The baseline is doubled because the plant and controller loops are not phase-locked:
+    // with jitter one plant period can take in two controller periods' change (and the
+    // transfer's term twice); the 10 % is measurement margin.
+    let transfer_v = documented_transfer_bound_v();
+    let limit_v = 1.1 * 2.0 * (baseline_v + transfer_v);
+    eprintln!(
+        "max |tilt| {max_tilt:.4} rad; per-period step away from switches {:.4} V, transfer bound {transfer_v:.4} V, limit {limit_v:.4} V",
+        baseline_v
+    );
+    for (&(strategy, _, _), &(from, to)) in switches.iter().zip(&windows) {
+        let in_switch = |r: &usize| (from..=to).contains(&rows[*r][0]);
+        let held = (first + 1..rows.len())
+            .filter(in_switch)
+            .filter(|&r| holds(r))
+            .count();
+        let (worst_r, worst_v) = (first + 1..rows.len())
+            .filter(in_switch)
+            .filter(|&r| !holds(r))
+            .map(|r| (r, step(r)))
+            .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+        assert!(worst_r > 0, "{strategy}: no CSV rows around the switch");
+        eprintln!(
+            "switch to {strategy} at plant t ≈ {from:.3}..{to:.3} s: largest step {worst_v:.4} V/period at t = {:.4} s (voltage {:.3} V); {held} steps into/out of 0 V holds left out",
+            rows[worst_r][0], rows[worst_r][5]
+        );
+        assert!(
+            worst_v <= limit_v,
+            "switch to {strategy}: a {worst_v} V step at t = {} s exceeds {limit_v} V",
+            rows[worst_r][0]
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. a malformed input
+
+#[test]
+fn non_finite_voltage_commands_are_rejected_and_the_plant_goes_on() {
+    let _serial = serial();
+    let dir = scratch("non-finite");
+    let domain = domain(2);
+    let csv = dir.join("plant.csv");
+    let args = plant_args(&csv, &[]);
+    let mut node = peer("bad_commander", domain);
+    let commands = node
+        .publisher::<VoltageCommand>(topics::VOLTAGE_COMMAND, qos::reliable())
+        .unwrap();
+    let states = node
+        .subscription::<StateEstimate>(topics::STATE, qos::reliable())
+        .unwrap();
+    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    let mut sent = 0usize;
+    let publish_bad = |sent: &mut usize| {
+        let command = VoltageCommand {
+            voltage: bad[*sent % bad.len()],
+            ..VoltageCommand::default()
+        };
+        commands.publish(command).expect("publish");
+        *sent += 1;
+    };
+    // Until the plant takes the first one (discovery), then for one more second.
+    let deadline = Instant::now() + READY_TIMEOUT;
+    while !plant.stdout().contains(topics::READY_LINE_PREFIX) {
+        assert!(Instant::now() < deadline, "plant_sim never took a command");
+        assert!(
+            plant.child.try_wait().unwrap().is_none(),
+            "{}",
+            plant.stderr()
+        );
+        publish_bad(&mut sent);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let flood_started = Instant::now();
+    let mut states_seen = 0;
+    while flood_started.elapsed() < Duration::from_secs(1) {
+        publish_bad(&mut sent);
+        while let Ok(Some(state)) = rosnode::receive(&states, Duration::ZERO) {
+            assert!(
+                [state.position, state.velocity, state.tilt, state.tilt_rate]
+                    .iter()
+                    .all(|v| v.is_finite()),
+                "non-finite state published: {state:?}"
+            );
+            states_seen += 1;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    plant.signal("INT");
+    assert!(plant.wait(EXIT_TIMEOUT).success(), "{}", plant.stderr());
+    assert!(
+        states_seen > 100,
+        "only {states_seen} states during the flood"
+    );
+    let stderr = plant.stderr();
+    assert!(
+        stderr.contains("non-finite input") && stderr.contains("rejected"),
+        "plant_sim stderr:\n{stderr}"
+    );
+    let rows = rows(&csv);
+    assert!(rows.iter().flatten().all(|v| v.is_finite()));
+    assert!(
+        rows.iter().all(|r| r[5] == 0.0),
+        "a non-finite command was applied"
+    );
+    // The loop went on through the flood: rows up to the stop, about one per period.
+    let span = rows.last().unwrap()[0] - rows[0][0];
+    assert!(span > 1.0, "the plant ran {span} s");
+    assert!(
+        rows.len() as f64 > 0.5 * span / PERIOD_S,
+        "{} rows in {span} s",
+        rows.len()
+    );
+}
