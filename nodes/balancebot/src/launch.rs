@@ -230,12 +230,18 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
         "run.time_mode",
         mode.into(),
     )?;
-    // a position-offset disturbance reaches the controller; in lockstep it waits for it
+    // only a position-offset disturbance reaches the controller; only then must it wait for
+    // each one in lockstep (waiting otherwise adds the clock→disturbance hop to every period)
+    let offset_disturbance = with_disturbance
+        && setup
+            .disturbance
+            .as_ref()
+            .is_some_and(|d| d.injection == disturbance::Injection::PositionOffset);
     set(
         &mut parameters,
         setup::CONTROLLER_NODE,
         "run.wait_for_disturbance",
-        with_disturbance.to_string(),
+        offset_disturbance.to_string(),
     )?;
     // the controller designs on exactly the model the in-process runner uses
     set(
