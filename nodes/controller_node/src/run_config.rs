@@ -8,16 +8,8 @@ use plant_sim::linearize::{LinearModel, linearize_upright};
 use plant_sim::params::{PlantConfig, PlantModel};
 use serde::Deserialize;
 
-/// How the node follows time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TimeMode {
-    /// Driven by `state` messages: one command per new state stamp (sim time, no timer).
-    Lockstep,
-    /// A fixed-rate loop at `control_period_s` that uses the newest state.
-    #[default]
-    Realtime,
-}
+/// How the node follows time: the one definition all nodes share.
+pub use rosnode::topics::TimeMode;
 
 /// The linear model the LQR gain and the SMC equivalent control are designed on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]

@@ -17,16 +17,8 @@ use disturbance::{Disturbance, DisturbanceConfig};
 use params::{ParamError, Validate};
 use serde::Deserialize;
 
-/// How the node follows time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TimeMode {
-    /// Answer each `clock` tick (sim time).
-    Lockstep,
-    /// Publish at a fixed wall-clock rate.
-    #[default]
-    Realtime,
-}
+/// How the node follows time: the one definition all nodes share.
+pub use rosnode::topics::TimeMode;
 
 /// The node's own parameters, `run.*` beside the library's `disturbance` section.
 #[derive(Clone, Debug, PartialEq, Deserialize)]

@@ -15,16 +15,8 @@ pub const RUN_GROUP: &str = "run";
 /// and `k · period` must stay exact on the nanosecond grid.
 pub const MAX_DURATION_S: f64 = 1.0e6;
 
-/// How the node's clock advances.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum TimeMode {
-    /// Sim time: one period per command, as fast as the loop goes, reproducible.
-    Lockstep,
-    /// Wall clock: a fixed-rate loop that applies the newest command.
-    #[default]
-    Realtime,
-}
+/// How the node follows time: the one definition all nodes share.
+pub use rosnode::topics::TimeMode;
 
 /// The `run.*` parameters.
 #[derive(Clone, Debug, PartialEq, Deserialize)]

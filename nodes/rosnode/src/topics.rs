@@ -29,7 +29,18 @@
 //! This is the in-process runner's loop (`balancebot::runner`) spread over processes, so a
 //! lockstep run over DDS reproduces `balancebot sim` exactly.
 
+use serde::Deserialize;
 use std::time::Duration;
+
+/// How a node follows time (`run.time_mode`): `lockstep` follows the contract above (sim time,
+/// one control period per command), `realtime` runs fixed-rate loops on the wall clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeMode {
+    Lockstep,
+    #[default]
+    Realtime,
+}
 
 pub const CLOCK: &str = "clock";
 pub const STATE: &str = "state";
