@@ -694,12 +694,10 @@ impl Controller for Flc {
     }
 
     fn update(&mut self, state: &State, _period_s: f64) -> ControlOutput {
-        let tilt_reference_rad = if self.position_loop.is_enabled() {
-            self.position_loop
-                .tilt_reference_rad(state.position_m, state.velocity_m_s, 0.0)
-        } else {
-            0.0
-        };
+        let tilt_reference_rad = self
+            .position_loop
+            .tilt_reference_for(state, 0.0)
+            .unwrap_or(0.0);
         self.last_tilt_reference_rad = tilt_reference_rad;
         self.output_for(tilt_reference_rad - state.tilt_rad, -state.tilt_rate_rad_s)
     }

@@ -103,17 +103,9 @@ impl Controller for Pd {
 
     fn update(&mut self, state: &State, period_s: f64) -> ControlOutput {
         let loop_cfg = &self.config.position_loop;
-        let tilt_reference_rad = if loop_cfg.is_enabled() {
-            let r = loop_cfg.tilt_reference_rad(
-                state.position_m,
-                state.velocity_m_s,
-                self.position_reference_m,
-            );
-            self.last_tilt_reference_rad = Some(r);
-            r
-        } else {
-            0.0
-        };
+        let reference = loop_cfg.tilt_reference_for(state, self.position_reference_m);
+        self.last_tilt_reference_rad = reference.or(self.last_tilt_reference_rad);
+        let tilt_reference_rad = reference.unwrap_or(0.0);
         let error_rad = tilt_reference_rad - state.tilt_rad;
         let error_rate_rad_s = -state.tilt_rate_rad_s;
         let pd_v = self.config.kp * error_rad + self.config.kd * error_rate_rad_s;

@@ -44,6 +44,17 @@ impl PositionLoopConfig {
             raw
         }
     }
+
+    /// The tilt reference for `state`, or `None` when the loop is off (then `θ_ref = 0`).
+    pub fn tilt_reference_for(
+        &self,
+        state: &plant_sim::State,
+        position_reference_m: f64,
+    ) -> Option<f64> {
+        self.is_enabled().then(|| {
+            self.tilt_reference_rad(state.position_m, state.velocity_m_s, position_reference_m)
+        })
+    }
 }
 
 impl params::Validate for PositionLoopConfig {

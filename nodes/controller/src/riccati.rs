@@ -108,6 +108,16 @@ pub struct RiccatiSolution {
     pub relative_residual: f64,
 }
 
+/// `R⁻¹` by Cholesky, which also proves `R` positive definite (both equations need it).
+fn positive_definite_inverse(r: &DMatrix<f64>) -> Result<DMatrix<f64>, RiccatiError> {
+    r.clone()
+        .cholesky()
+        .map(|c| c.inverse())
+        .ok_or(RiccatiError::RNotPositiveDefinite {
+            min_eigenvalue: min_symmetric_eigenvalue(r),
+        })
+}
+
 /// Solves the continuous algebraic Riccati equation `AᵀP + PA − PBR⁻¹BᵀP + Q = 0`.
 pub fn solve_care(
     a: &DMatrix<f64>,
@@ -117,13 +127,7 @@ pub fn solve_care(
 ) -> Result<RiccatiSolution, RiccatiError> {
     let n = a.nrows();
     check_inputs(a, b, q, r)?;
-    let r_inv =
-        r.clone()
-            .cholesky()
-            .map(|c| c.inverse())
-            .ok_or(RiccatiError::RNotPositiveDefinite {
-                min_eigenvalue: min_symmetric_eigenvalue(r),
-            })?;
+    let r_inv = positive_definite_inverse(r)?;
     check_pbh(a, b, q, |lambda| lambda.re >= -stability_margin(a))?;
     let g = b * &r_inv * b.transpose();
 
@@ -205,13 +209,7 @@ pub fn solve_dare(
 ) -> Result<RiccatiSolution, RiccatiError> {
     let n = a.nrows();
     check_inputs(a, b, q, r)?;
-    let r_inv =
-        r.clone()
-            .cholesky()
-            .map(|c| c.inverse())
-            .ok_or(RiccatiError::RNotPositiveDefinite {
-                min_eigenvalue: min_symmetric_eigenvalue(r),
-            })?;
+    let r_inv = positive_definite_inverse(r)?;
     check_pbh(a, b, q, |lambda| lambda.norm() >= 1.0 - stability_margin(a))?;
 
     // Structured doubling (SDA-I): H_k converges quadratically to the stabilising P.

@@ -215,17 +215,9 @@ impl Controller for Smc {
         let c = &self.config;
         let dt = period_s.max(0.0);
         let loop_cfg = &c.position_loop;
-        let tilt_reference_rad = if loop_cfg.is_enabled() {
-            let r = loop_cfg.tilt_reference_rad(
-                state.position_m,
-                state.velocity_m_s,
-                self.position_reference_m,
-            );
-            self.last_tilt_reference_rad = Some(r);
-            r
-        } else {
-            0.0
-        };
+        let reference = loop_cfg.tilt_reference_for(state, self.position_reference_m);
+        self.last_tilt_reference_rad = reference.or(self.last_tilt_reference_rad);
+        let tilt_reference_rad = reference.unwrap_or(0.0);
         let s = state.to_vector();
         if self.fresh && c.start_on_surface {
             // S = 0 ⇔ K1·B₄·V = K2·ė + K3·e + K4·∫e − K1·A₄·s
