@@ -2,7 +2,6 @@
 //! 4-byte encapsulation header.
 
 use byteorder::{BigEndian, LittleEndian};
-use ros2_client::dds::rustdds::cdr_encoding;
 use serde::{Serialize, de::DeserializeOwned};
 use std::fmt;
 

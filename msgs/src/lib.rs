@@ -14,7 +14,12 @@
 //! assert_eq!(cdr::decode::<StateEstimate>(&bytes).unwrap(), state);
 //! ```
 
+#[cfg(feature = "dds")]
 pub use ros2_client::Message;
+
+/// A message type: serde-encodable as CDR (ros2-client's `Message` when the `dds` feature is on).
+#[cfg(not(feature = "dds"))]
+pub trait Message: serde::Serialize + serde::de::DeserializeOwned {}
 
 pub mod cdr;
 mod schema;
@@ -33,6 +38,6 @@ pub mod std_msgs;
 pub mod std_srvs;
 
 pub use balancebot::{
-    AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
-    StateEstimate, VoltageCommand,
+    AppliedDisturbance, BridgeStatus, ControllerStatus, SetStrategy, SetStrategyRequest,
+    SetStrategyResponse, StateEstimate, VoltageCommand,
 };

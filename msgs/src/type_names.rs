@@ -1,6 +1,8 @@
 //! The ROS 2 and DDS names of message and service types.
 
-use ros2_client::{Message, MessageTypeName, ServiceTypeName};
+use crate::Message;
+#[cfg(feature = "dds")]
+use ros2_client::{MessageTypeName, ServiceTypeName};
 
 /// A message type with its ROS 2 names.
 pub trait RosMessage: Message {
@@ -14,6 +16,7 @@ pub trait RosMessage: Message {
     const DDS_TYPE_NAME: &'static str;
 
     /// The name as ros2-client wants it when creating a topic.
+    #[cfg(feature = "dds")]
     fn message_type_name() -> MessageTypeName {
         MessageTypeName::new(Self::PACKAGE, Self::NAME)
     }
@@ -35,6 +38,7 @@ pub trait RosService {
     const DDS_RESPONSE_TYPE_NAME: &'static str;
 
     /// The name as ros2-client wants it when creating a client or server.
+    #[cfg(feature = "dds")]
     fn service_type_name() -> ServiceTypeName {
         ServiceTypeName::new(Self::PACKAGE, Self::NAME)
     }

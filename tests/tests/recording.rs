@@ -149,6 +149,28 @@ fn by_stamp(messages: &[Message]) -> BTreeMap<i64, Message> {
     unique
 }
 
+/// `topic → (type, schema text)` of a bag, from `bag_dump --schemas`.
+fn schemas(bag: &Path) -> BTreeMap<String, (String, String)> {
+    let out = Command::new(binary("bag_dump"))
+        .arg(bag)
+        .arg("--schemas")
+        .output()
+        .expect("bag_dump starts");
+    assert!(out.status.success(), "bag_dump --schemas {}", bag.display());
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| {
+            let columns: Vec<&str> = line.splitn(4, '\t').collect();
+            assert_eq!(columns[0], "schema", "{line}");
+            (
+                columns[1].to_string(),
+                (columns[2].to_string(), columns[3].to_string()),
+            )
+        })
+        .collect()
+}
+
 fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
         .unwrap()
@@ -216,25 +238,28 @@ fn lockstep_run_bag_is_the_trajectory_and_gives_the_sim_metrics() {
     assert!(complete);
     let states = by_stamp(&states);
     assert_eq!(states.len(), rows.len(), "one /state per trajectory row");
-    let mut exact_log_times = 0;
+    // the control period of the run, 1 ms
+    let period_ns = 1_000_000;
+    let mut clock_log_times = 0;
     for (row, (stamp, state)) in rows.iter().zip(&states) {
         assert_eq!((row[0] * 1e9).round() as i64, *stamp);
         // t, x, ẋ, θ, θ̇ exactly as the plant wrote them
         assert_eq!(&state.fields[..], &row[1..5], "state at {stamp} ns");
-        // recorded under sim time: log time is the newest /clock received, the state's own
-        // stamp unless its sample overtook its clock's (separate DDS writers: arrival order
-        // across topics is not guaranteed, and best-effort /clock samples can be lost)
+        // recorded under sim time: log time is the newest /clock received. plant_sim publishes
+        // a period's state just before its clock, so that is the state's own stamp or the
+        // period before (separate DDS writers: arrival order across topics is not guaranteed,
+        // and best-effort /clock samples can be lost, hence the bound and the 90 %)
         let lag_ns = *stamp - state.log_time as i64;
         assert!(
             (0..=10_000_000).contains(&lag_ns),
             "state stamped {stamp} ns logged at {} ns",
             state.log_time
         );
-        exact_log_times += usize::from(lag_ns == 0);
+        clock_log_times += usize::from(lag_ns == 0 || lag_ns == period_ns);
     }
     assert!(
-        exact_log_times * 10 >= states.len() * 9,
-        "only {exact_log_times} of {} states logged at their own stamp",
+        clock_log_times * 10 >= states.len() * 9,
+        "only {clock_log_times} of {} states logged at their own or the previous period's clock",
         states.len()
     );
     let (commands, _) = dump(&bag, &["/voltage_command"]);
@@ -284,6 +309,57 @@ fn lockstep_run_bag_is_the_trajectory_and_gives_the_sim_metrics() {
     for key in tilt {
         let (a, b) = (recorded[key], expected[key]);
         assert!((a - b).abs() <= 1e-9, "{key:?}: recorded {a} vs sim {b}");
+    }
+}
+
+#[test]
+fn sim_bag_holds_the_recorded_types_schemas_and_bytes() {
+    let dir = scratch("sim-vs-recorded");
+    let (bag, _run_dir, _csv) = lockstep_run(&dir, 160);
+    let sim_bag = dir.join("sim-bag");
+    let mut sim = command("balancebot", 160);
+    sim.args([
+        "sim",
+        "--controller",
+        "lqr",
+        "--scenario",
+        "paper-impulse",
+        "--param",
+        "balancebot.duration_s:=3",
+        "--bag",
+    ])
+    .arg(&sim_bag)
+    .stdout(Stdio::null());
+    run_ok(sim, "balancebot sim --bag");
+    // `sim --bag` writes what the recorder writes from DDS: per topic the same type and the
+    // same schema text, and for a stamp both hold, the same CDR bytes (the lockstep run is the
+    // in-process run, so the messages are the same messages)
+    let recorded_schemas = schemas(&bag);
+    let sim_schemas = schemas(&sim_bag);
+    for topic in ["/state", "/voltage_command", "/disturbance"] {
+        assert!(sim_schemas.contains_key(topic), "sim bag lacks {topic}");
+        assert_eq!(
+            sim_schemas.get(topic),
+            recorded_schemas.get(topic),
+            "{topic}: type or schema text differ"
+        );
+        let recorded = by_stamp(&dump(&bag, &[topic]).0);
+        let simulated = by_stamp(&dump(&sim_bag, &[topic]).0);
+        assert_eq!(simulated.len(), 3001, "{topic}: one message per sample");
+        let mut both = 0;
+        for (stamp, message) in &simulated {
+            if let Some(twin) = recorded.get(stamp) {
+                assert_eq!(twin.data, message.data, "{topic} stamped {stamp} ns");
+                both += 1;
+            }
+        }
+        // the recording may miss a few samples under load; those it has must be identical
+        assert!(
+            both * 2 >= simulated.len(),
+            "{topic}: only {both} of {} sim stamps were recorded",
+            simulated.len()
+        );
+        eprintln!("{topic}: {both} messages byte-identical");
     }
 }
 

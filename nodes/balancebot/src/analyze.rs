@@ -1,7 +1,13 @@
 //! `balancebot analyze`: response metrics of θ(t), x(t) and V(t) read from rosbag2 bags (ours or
 //! `ros2 bag record`'s), decoded with each bag's own schemas in one streaming pass.
+//!
+//! Memory stays bounded whatever the bag's size: the pass over the bag keeps each signal's
+//! `(stamp, value)` pairs in a [`SampleStore`] (a small buffer, then an anonymous temporary
+//! file), and the metrics read those back in two streamed passes
+//! ([`metrics::response_metrics_streamed`]). Only a signal whose stamps go backwards in the bag
+//! is loaded whole, to be sorted.
 
-use crate::metrics::{self, ResponseOptions};
+use crate::metrics::{self, ResponseOptions, SampleSource};
 use crate::report::Format;
 use rosbag::Bag;
 use rosbag::cdr::FieldExtractor;
@@ -9,6 +15,9 @@ use rosbag::msgdef::Schema;
 use serde_json::{Map, Value as Json, json};
 use std::collections::HashMap;
 use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{self, Write as _};
+use std::os::unix::fs::FileExt as _;
 use std::path::{Path, PathBuf};
 
 /// Which metrics a signal gets.
@@ -153,7 +162,11 @@ struct TopicReaders {
 pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalResult>, String> {
     let bag = Bag::open(path).map_err(|e| e.to_string())?;
     let mut per_topic: HashMap<usize, Option<TopicReaders>> = HashMap::new();
-    let mut samples: Vec<Vec<(i64, f64)>> = vec![Vec::new(); options.signals.len()];
+    let mut samples: Vec<SampleStore> = options
+        .signals
+        .iter()
+        .map(|_| SampleStore::default())
+        .collect();
     let contents = bag
         .read(|topic, message| {
             let state = match per_topic.get(&topic.index) {
@@ -206,7 +219,9 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
                 None => message.log_time as i64,
             };
             for (index, reader) in &state.readers {
-                samples[*index].push((time_ns, reader.read(message.data)?));
+                samples[*index]
+                    .push(time_ns, reader.read(message.data)?)
+                    .map_err(|e| format!("spilling samples to a temporary file: {e}"))?;
             }
             Ok(())
         })
@@ -247,28 +262,17 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
             .and_then(|v| v.parse().ok())
             .unwrap_or(0.0)
     });
-    let origin_ns = samples
-        .iter()
-        .filter_map(|s| s.iter().map(|(t, _)| *t).min())
-        .min()
-        .unwrap_or(0);
+    let origin_ns = samples.iter().filter_map(|s| s.min_ns).min().unwrap_or(0);
     let mut results = Vec::new();
     for index in found {
         let spec = &options.signals[index];
-        let mut series = std::mem::take(&mut samples[index]);
-        series.sort_by_key(|(t, _)| *t);
-        // Metrics need strictly increasing times: of equal stamps, the last message wins.
-        let mut t = Vec::with_capacity(series.len());
-        let mut y: Vec<f64> = Vec::with_capacity(series.len());
-        for (time_ns, value) in series {
-            let time_s = (time_ns - origin_ns) as f64 * 1e-9;
-            if t.last() == Some(&time_s) {
-                *y.last_mut().expect("same length") = value;
-            } else {
-                t.push(time_s);
-                y.push(value);
-            }
-        }
+        let store = std::mem::take(&mut samples[index]);
+        let mut series = if store.sorted {
+            SignalSamples::streamed(store, origin_ns)
+        } else {
+            SignalSamples::sorted(&store, origin_ns)
+                .map_err(|e| format!("{}: reading back samples: {e}", path.display()))?
+        };
         let fail = |e: metrics::MetricsError| {
             format!(
                 "{}: metrics of {} ({}): {e}",
@@ -284,11 +288,13 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
                     ..ResponseOptions::default()
                 };
                 serde_json::to_value(
-                    metrics::response_metrics(&t, &y, &response_options).map_err(fail)?,
+                    metrics::response_metrics_streamed(&mut series, &response_options)
+                        .map_err(fail)?,
                 )
             }
             SignalKind::Voltage => serde_json::to_value(
-                metrics::voltage_metrics(&t, &y, options.voltage_limit_v).map_err(fail)?,
+                metrics::voltage_metrics_streamed(&mut series, options.voltage_limit_v)
+                    .map_err(fail)?,
             ),
         }
         .map_err(|e| e.to_string())?;
@@ -305,11 +311,168 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
             controller: controller.clone(),
             signal: spec.name.clone(),
             units: spec.units.clone(),
-            samples: t.len(),
+            samples: series.replayed,
             metrics,
         });
     }
     Ok(results)
+}
+
+/// Samples a store holds in memory before it spills to its file (16 B each: 1 MiB).
+const SPILL_SAMPLES: usize = 1 << 16;
+const RECORD_BYTES: usize = 16;
+
+/// One signal's `(stamp ns, value)` pairs in bag order: in memory up to [`SPILL_SAMPLES`], then
+/// appended to an anonymous temporary file (gone when the store is dropped).
+#[derive(Debug)]
+pub struct SampleStore {
+    buffer: Vec<(i64, f64)>,
+    file: Option<File>,
+    spilled: u64,
+    /// Stamps never went backwards (equal stamps are fine).
+    pub sorted: bool,
+    pub min_ns: Option<i64>,
+    last_ns: i64,
+}
+
+impl Default for SampleStore {
+    fn default() -> Self {
+        SampleStore {
+            buffer: Vec::new(),
+            file: None,
+            spilled: 0,
+            sorted: true,
+            min_ns: None,
+            last_ns: i64::MIN,
+        }
+    }
+}
+
+impl SampleStore {
+    pub fn push(&mut self, time_ns: i64, value: f64) -> io::Result<()> {
+        self.sorted &= time_ns >= self.last_ns;
+        self.last_ns = time_ns;
+        self.min_ns = Some(self.min_ns.map_or(time_ns, |m| m.min(time_ns)));
+        if self.buffer.len() == SPILL_SAMPLES {
+            let file = match &mut self.file {
+                Some(file) => file,
+                None => self.file.insert(tempfile::tempfile()?),
+            };
+            let mut bytes = Vec::with_capacity(SPILL_SAMPLES * RECORD_BYTES);
+            for (time, value) in self.buffer.drain(..) {
+                bytes.extend_from_slice(&time.to_le_bytes());
+                bytes.extend_from_slice(&value.to_le_bytes());
+            }
+            file.write_all(&bytes)?;
+            self.spilled += SPILL_SAMPLES as u64;
+        }
+        self.buffer.push((time_ns, value));
+        Ok(())
+    }
+
+    pub fn len(&self) -> u64 {
+        self.spilled + self.buffer.len() as u64
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Calls `visit` with every pair, in the order they were pushed.
+    pub fn for_each(&self, mut visit: impl FnMut(i64, f64)) -> io::Result<()> {
+        if let Some(file) = &self.file {
+            let mut bytes = vec![0; SPILL_SAMPLES * RECORD_BYTES];
+            let total = self.spilled * RECORD_BYTES as u64;
+            let mut offset = 0;
+            while offset < total {
+                let length = (total - offset).min(bytes.len() as u64) as usize;
+                file.read_exact_at(&mut bytes[..length], offset)?;
+                for record in bytes[..length].chunks_exact(RECORD_BYTES) {
+                    let (time, value) = record.split_at(8);
+                    visit(
+                        i64::from_le_bytes(time.try_into().expect("8 bytes")),
+                        f64::from_le_bytes(value.try_into().expect("8 bytes")),
+                    );
+                }
+                offset += length as u64;
+            }
+        }
+        for &(time, value) in &self.buffer {
+            visit(time, value);
+        }
+        Ok(())
+    }
+}
+
+/// A signal as the metrics see it: times in s from `origin_ns`, in stamp order, one sample per
+/// time (of equal times the last message wins).
+struct SignalSamples {
+    source: SortedSamples,
+    origin_ns: i64,
+    /// Samples handed out by the latest replay.
+    replayed: usize,
+}
+
+enum SortedSamples {
+    /// Already in stamp order: replayed from the store.
+    Streamed(SampleStore),
+    /// Stamps went backwards in the bag: loaded and stably sorted.
+    Loaded(Vec<(i64, f64)>),
+}
+
+impl SignalSamples {
+    fn streamed(store: SampleStore, origin_ns: i64) -> Self {
+        SignalSamples {
+            source: SortedSamples::Streamed(store),
+            origin_ns,
+            replayed: 0,
+        }
+    }
+
+    fn sorted(store: &SampleStore, origin_ns: i64) -> io::Result<Self> {
+        let mut all = Vec::with_capacity(usize::try_from(store.len()).unwrap_or(0));
+        store.for_each(|time, value| all.push((time, value)))?;
+        all.sort_by_key(|(time, _)| *time);
+        Ok(SignalSamples {
+            source: SortedSamples::Loaded(all),
+            origin_ns,
+            replayed: 0,
+        })
+    }
+}
+
+impl SampleSource for SignalSamples {
+    fn replay(&mut self, visit: &mut dyn FnMut(f64, f64)) -> Result<(), String> {
+        let origin_ns = self.origin_ns;
+        let mut count = 0;
+        let mut pending: Option<(f64, f64)> = None;
+        let mut step = |time_ns: i64, value: f64| {
+            let time_s = (time_ns - origin_ns) as f64 * 1e-9;
+            match pending {
+                Some((previous_s, _)) if previous_s == time_s => {
+                    pending = Some((time_s, value));
+                }
+                Some((previous_s, previous)) => {
+                    visit(previous_s, previous);
+                    count += 1;
+                    pending = Some((time_s, value));
+                }
+                None => pending = Some((time_s, value)),
+            }
+        };
+        match &self.source {
+            SortedSamples::Streamed(store) => {
+                store.for_each(&mut step).map_err(|e| e.to_string())?
+            }
+            SortedSamples::Loaded(all) => all.iter().for_each(|&(time, value)| step(time, value)),
+        }
+        if let Some((time_s, value)) = pending {
+            visit(time_s, value);
+            count += 1;
+        }
+        self.replayed = count;
+        Ok(())
+    }
 }
 
 fn cell(value: Option<f64>) -> String {

@@ -1,76 +1,90 @@
-//! Records an in-process run as a rosbag2 bag: /state, /voltage_command and /disturbance as CDR
-//! messages stamped with sim time, and the run's provenance as MCAP metadata.
-//!
-//! The schema texts and encoders here are the project's own message types until the msgs crate
-//! provides them (then these should come from there).
+//! Records an in-process run as a rosbag2 bag: /state, /voltage_command and /disturbance as the
+//! nodes publish them over DDS (same types, schemas and CDR bytes), stamped with sim time, and
+//! the run's provenance as MCAP metadata.
 
 use crate::runner::Sample;
 use crate::scenario::Run;
 use crate::setup::Setup;
-use rosbag::cdr::CdrWriter;
+use balancebot_msgs::builtin_interfaces::Time;
+use balancebot_msgs::std_msgs::Header;
+use balancebot_msgs::{AppliedDisturbance, RosMessage, StateEstimate, VoltageCommand, cdr};
+use disturbance::Injection;
 use rosbag::qos::Qos;
 use rosbag::{BagSummary, BagWriter, TopicSpec, WriterOptions};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-const SEPARATOR: &str =
-    "================================================================================";
-const HEADER_DEPENDENCIES: &str = "MSG: std_msgs/Header\n\
-# Standard metadata for higher-level stamped data types.\n\
-builtin_interfaces/Time stamp\n\
-string frame_id\n\
-================================================================================\n\
-MSG: builtin_interfaces/Time\n\
-int32 sec\n\
-uint32 nanosec\n";
+/// The frame plant_sim and the disturbance node stamp their messages in (the controller's
+/// commands carry none).
+const BODY_FRAME: &str = "base_link";
 
-/// `balancebot_msgs/msg/StateEstimate` with its dependencies.
-pub fn state_estimate_schema() -> String {
-    format!(
-        "std_msgs/Header header\nfloat64 position\nfloat64 velocity\nfloat64 tilt\nfloat64 tilt_rate\n{SEPARATOR}\n{HEADER_DEPENDENCIES}"
-    )
+fn header(stamp_ns: i64, frame_id: &str) -> Result<Header, String> {
+    let stamp = Time::from_nanos(stamp_ns)
+        .ok_or_else(|| format!("sample time {stamp_ns} ns does not fit a ROS 2 time stamp"))?;
+    Ok(Header::new(stamp, frame_id))
 }
 
-/// `balancebot_msgs/msg/VoltageCommand` with its dependencies.
-pub fn voltage_command_schema() -> String {
-    format!(
-        "std_msgs/Header header\nfloat64 voltage\nbool saturated\n{SEPARATOR}\n{HEADER_DEPENDENCIES}"
-    )
+fn encode<T: Serialize>(message: &T) -> Result<Vec<u8>, String> {
+    cdr::encode(message).map_err(|e| e.to_string())
 }
 
-/// `std_msgs/msg/Float64`, used for /disturbance.
-pub const FLOAT64_SCHEMA: &str = "float64 data\n";
-
-fn header(writer: &mut CdrWriter, stamp_ns: i64, frame_id: &str) {
-    writer.time(stamp_ns).string(frame_id);
-}
-
-/// CDR of a StateEstimate.
-pub fn encode_state(stamp_ns: i64, sample: &Sample) -> Vec<u8> {
-    let mut writer = CdrWriter::new();
-    header(&mut writer, stamp_ns, "base_link");
+/// The `/state` message of a sample, as plant_sim publishes it.
+pub fn state_message(stamp_ns: i64, sample: &Sample) -> Result<StateEstimate, String> {
     let s = &sample.state;
-    writer
-        .f64(s.position_m)
-        .f64(s.velocity_m_s)
-        .f64(s.tilt_rad)
-        .f64(s.tilt_rate_rad_s);
-    writer.into_bytes()
+    Ok(StateEstimate {
+        header: header(stamp_ns, BODY_FRAME)?,
+        position: s.position_m,
+        velocity: s.velocity_m_s,
+        tilt: s.tilt_rad,
+        tilt_rate: s.tilt_rate_rad_s,
+    })
 }
 
-/// CDR of a VoltageCommand.
-pub fn encode_voltage(stamp_ns: i64, voltage_v: f64, saturated: bool) -> Vec<u8> {
-    let mut writer = CdrWriter::new();
-    header(&mut writer, stamp_ns, "base_link");
-    writer.f64(voltage_v).bool(saturated);
-    writer.into_bytes()
+/// The `/voltage_command` message of a sample, as the controller publishes it: its own output
+/// (before the disturbance and the plant's limit) and whether its own limit clipped it.
+pub fn voltage_message(stamp_ns: i64, sample: &Sample) -> Result<VoltageCommand, String> {
+    Ok(VoltageCommand {
+        header: header(stamp_ns, "")?,
+        voltage: sample.commanded_voltage_v,
+        saturated: sample.controller_saturated,
+    })
 }
 
-/// CDR of a Float64.
-pub fn encode_float64(value: f64) -> Vec<u8> {
-    let mut writer = CdrWriter::new();
-    writer.f64(value);
-    writer.into_bytes()
+/// The parameter-file spelling of an injection point (the disturbance node's `injection` field).
+fn injection_name(injection: Injection) -> &'static str {
+    match injection {
+        Injection::BodyForce => "body-force",
+        Injection::PitchTorque => "pitch-torque",
+        Injection::Voltage => "voltage",
+        Injection::PositionOffset => "position-offset",
+    }
+}
+
+/// The `/disturbance` message of a sample, as the disturbance node publishes it: the profile's
+/// value and its split over the injection points.
+pub fn disturbance_message(
+    stamp_ns: i64,
+    setup: &Setup,
+    sample: &Sample,
+) -> Result<AppliedDisturbance, String> {
+    let (profile, injection) = setup
+        .disturbance
+        .as_ref()
+        .map_or(("none", Injection::default()), |d| {
+            (d.profile.name(), d.injection)
+        });
+    let injected = injection.inject(sample.disturbance);
+    Ok(AppliedDisturbance {
+        header: header(stamp_ns, BODY_FRAME)?,
+        profile: profile.to_string(),
+        injection: injection_name(injection).to_string(),
+        value: sample.disturbance,
+        body_force: injected.input.body_force_n,
+        pitch_torque: injected.input.pitch_torque_n_m,
+        voltage: injected.input.voltage_v,
+        position_offset: injected.position_reference_offset_m,
+    })
 }
 
 /// Provenance entries of a run.
@@ -102,6 +116,13 @@ pub fn provenance(setup: &Setup, run: &Run, scenario: &str) -> BTreeMap<String, 
     entries
 }
 
+/// The bag topic of `name` carrying `T`, with the complete schema the recorder stores for it.
+fn topic_spec<T: RosMessage>(name: &str) -> Result<TopicSpec, String> {
+    let schema = balancebot_msgs::ros2msg_schema(T::TYPE_NAME)
+        .ok_or_else(|| format!("no ros2msg schema for {}", T::TYPE_NAME))?;
+    TopicSpec::new(name, T::TYPE_NAME, &schema, &[Qos::reliable()])
+}
+
 /// Writes the run as the bag folder `directory` (log time = sim time from 0).
 pub fn record_run(
     directory: &Path,
@@ -120,50 +141,28 @@ pub fn record_run(
     };
     let fail = |e: rosbag::BagError| e.to_string();
     let mut writer = BagWriter::create(directory, options).map_err(fail)?;
-    let spec = |name: &str, type_name: &str, schema: &str| {
-        TopicSpec::new(name, type_name, schema, &[Qos::reliable()])
-    };
     let state = writer
-        .add_topic(spec(
-            "/state",
-            "balancebot_msgs/msg/StateEstimate",
-            &state_estimate_schema(),
-        )?)
+        .add_topic(topic_spec::<StateEstimate>("/state")?)
         .map_err(fail)?;
     let voltage = writer
-        .add_topic(spec(
-            "/voltage_command",
-            "balancebot_msgs/msg/VoltageCommand",
-            &voltage_command_schema(),
-        )?)
+        .add_topic(topic_spec::<VoltageCommand>("/voltage_command")?)
         .map_err(fail)?;
     let disturbance = writer
-        .add_topic(spec(
-            "/disturbance",
-            "std_msgs/msg/Float64",
-            FLOAT64_SCHEMA,
-        )?)
+        .add_topic(topic_spec::<AppliedDisturbance>("/disturbance")?)
         .map_err(fail)?;
     writer.add_metadata("balancebot", entries).map_err(fail)?;
-    let limit = setup.plant.voltage_limit();
     for sample in &run.trajectory.samples {
         let stamp_ns = (sample.time_s * 1e9).round() as i64;
         let time = stamp_ns.max(0) as u64;
+        let state_cdr = encode(&state_message(stamp_ns, sample)?)?;
+        writer.write(state, time, time, &state_cdr).map_err(fail)?;
+        let voltage_cdr = encode(&voltage_message(stamp_ns, sample)?)?;
         writer
-            .write(state, time, time, &encode_state(stamp_ns, sample))
+            .write(voltage, time, time, &voltage_cdr)
             .map_err(fail)?;
-        let saturated = sample.plant_saturated
-            || limit.is_some_and(|l| sample.applied_voltage_v.abs() >= l * (1.0 - 1e-9));
+        let disturbance_cdr = encode(&disturbance_message(stamp_ns, setup, sample)?)?;
         writer
-            .write(
-                voltage,
-                time,
-                time,
-                &encode_voltage(stamp_ns, sample.applied_voltage_v, saturated),
-            )
-            .map_err(fail)?;
-        writer
-            .write(disturbance, time, time, &encode_float64(sample.disturbance))
+            .write(disturbance, time, time, &disturbance_cdr)
             .map_err(fail)?;
     }
     writer.finish().map_err(fail)

@@ -17,7 +17,7 @@ use crate::launch::{self, LaunchOptions, TimeMode};
 use crate::metrics::{ResponseMetrics, SettlingBand};
 use crate::model;
 use crate::plot::{self, Chart, Series};
-use crate::report::{self, Format};
+use crate::report::{self, Format, PaperRow};
 use crate::scenario::{self, Run};
 use crate::setup::{self, Choices, Setup};
 use controller::config::Strategy;
@@ -172,6 +172,7 @@ pub fn run_controllers(
                 let options = LaunchOptions {
                     strategy,
                     time: TimeMode::Lockstep,
+                    plant: launch::PlantSide::Sim,
                     run_dir: out_dir.join("runs").join(strategy.name()),
                     discovery_timeout: *discovery_timeout,
                     bin_dir: bin_dir.clone(),
@@ -215,65 +216,26 @@ pub fn compare(setup: &Setup, options: &CompareOptions) -> Result<Comparison, St
     })
 }
 
-/// A paper table as printed by [`report::render`]: `(metric, [PD, LQR, SMC, FLC])`.
-pub type PaperTable = Vec<(String, [f64; 4])>;
+/// A paper table: [`report::PAPER_TABLE_4`] or [`report::PAPER_TABLE_5`].
+pub type PaperTable = [PaperRow];
 
-/// The paper's Tables 4 and 5, read back from the comparison table [`report::render`] prints
-/// (report.rs holds them; this keeps them in one place).
-pub fn paper_tables(setup: &Setup, runs: &[Run]) -> Result<(PaperTable, PaperTable), String> {
-    let text = report::render(setup, runs, Format::Markdown)?;
-    let mut tables: Vec<PaperTable> = Vec::new();
-    let mut current: Option<PaperTable> = None;
-    for line in text.lines() {
-        if line.starts_with("Table 4") || line.starts_with("Table 5") {
-            if let Some(t) = current.take() {
-                tables.push(t);
-            }
-            current = Some(Vec::new());
-            continue;
-        }
-        let Some(table) = current.as_mut() else {
-            continue;
-        };
-        if line.trim().is_empty() && !table.is_empty() {
-            tables.push(current.take().unwrap_or_default());
-            continue;
-        }
-        let cells: Vec<&str> = line
-            .trim()
-            .trim_matches('|')
-            .split('|')
-            .map(str::trim)
-            .collect();
-        if cells.len() != 5 {
-            continue;
-        }
-        let paper: Vec<f64> = cells[1..]
-            .iter()
-            .filter_map(|c| {
-                c.rsplit_once(" (")
-                    .and_then(|(_, p)| p.strip_suffix(')'))
-                    .and_then(|p| p.parse().ok())
-            })
-            .collect();
-        if let [pd, lqr, smc, flc] = paper[..] {
-            table.push((cells[0].to_string(), [pd, lqr, smc, flc]));
-        }
+/// The paper's Tables 4 (x) and 5 (θ). Their columns are PD, LQR, SMC, FLC, so they only line up
+/// with `runs` when those are the four controllers in that order.
+pub fn paper_tables(runs: &[Run]) -> Result<(&'static PaperTable, &'static PaperTable), String> {
+    let strategies: Vec<Option<Strategy>> = runs.iter().map(|r| r.strategy).collect();
+    if strategies != Strategy::ALL.map(Some) {
+        return Err(
+            "the paper's tables need the four controllers, in the order PD, LQR, SMC, FLC".into(),
+        );
     }
-    if let Some(t) = current.take() {
-        tables.push(t);
-    }
-    match <[PaperTable; 2]>::try_from(tables) {
-        Ok([t4, t5]) if t4.len() == 5 && t5.len() == 5 => Ok((t4, t5)),
-        _ => Err("the comparison table has no paper values (it needs the four controllers)".into()),
-    }
+    Ok((&report::PAPER_TABLE_4, &report::PAPER_TABLE_5))
 }
 
 fn paper_value(table: &PaperTable, metric: &str, column: usize) -> Option<f64> {
     table
         .iter()
-        .find(|(name, _)| name.starts_with(metric))
-        .map(|(_, v)| v[column])
+        .find(|row| row.metric.starts_with(metric))
+        .map(|row| row.values[column])
 }
 
 /// Which signal a table is about.
@@ -608,7 +570,7 @@ fn slowest(values: &[Complex]) -> Option<Complex> {
 
 /// One sentence per difference from the paper that the model explains, from this run's numbers.
 pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
-    let (table4, table5) = paper_tables(setup, runs)?;
+    let (table4, table5) = paper_tables(runs)?;
     let column = |s: Strategy| Strategy::ALL.iter().position(|x| *x == s).unwrap_or(0);
     let run_of = |s: Strategy| runs.iter().find(|r| r.strategy == Some(s));
     let onset = runs.first().map(|r| r.disturbance_onset_s).unwrap_or(0.0);
@@ -656,7 +618,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
             .collect();
         let papers: Vec<String> = drifting
             .iter()
-            .filter_map(|s| paper_value(&table4, "settling time", column(*s)))
+            .filter_map(|s| paper_value(table4, "settling time", column(*s)))
             .map(|v| format!("{} s", trim(v)))
             .collect();
         out.push(format!(
@@ -706,7 +668,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
     if let (Some(p), Some(run)) = (slowest(&poles), run_of(Strategy::Lqr)) {
         let tau = 1.0 / p.re.abs();
         let x = &run.metrics.position;
-        let paper = paper_value(&table4, "settling time", column(Strategy::Lqr))
+        let paper = paper_value(table4, "settling time", column(Strategy::Lqr))
             .map(|v| format!("{} s", trim(v)))
             .unwrap_or_default();
         out.push(if x.settling_time_s.is_none() {
@@ -736,7 +698,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
     if let (Some(p), Some(run)) = (slowest(&roots), run_of(Strategy::Smc)) {
         let tau = 1.0 / p.re.abs();
         let theta = &run.metrics.tilt;
-        let paper = paper_value(&table5, "settling time", column(Strategy::Smc))
+        let paper = paper_value(table5, "settling time", column(Strategy::Smc))
             .map(|v| format!("{} s", trim(v)))
             .unwrap_or_default();
         let surface = format!(
@@ -846,10 +808,10 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
                 s.name().to_uppercase(),
                 signed(t.upper_limit, 2),
                 signed(t.lower_limit, 2),
-                paper_value(&table5, "upper limit", column(*s))
+                paper_value(table5, "upper limit", column(*s))
                     .map(paper_number)
                     .unwrap_or_default(),
-                paper_value(&table5, "lower limit", column(*s))
+                paper_value(table5, "lower limit", column(*s))
                     .map(paper_number)
                     .unwrap_or_default(),
             )
@@ -952,14 +914,14 @@ pub fn write_report(
         Ok(path)
     };
     let mut files = Vec::new();
-    let (table4, table5) = paper_tables(setup, runs)?;
+    let (table4, table5) = paper_tables(runs)?;
     files.push(write(
         "table4_x.csv",
-        &table_csv(runs, &table4, TableSignal::Position),
+        &table_csv(runs, table4, TableSignal::Position),
     )?);
     files.push(write(
         "table5_theta.csv",
-        &table_csv(runs, &table5, TableSignal::Tilt),
+        &table_csv(runs, table5, TableSignal::Tilt),
     )?);
     for run in runs {
         files.push(write(

@@ -15,14 +15,17 @@ pub enum Format {
     Json,
 }
 
-/// One row of the paper's Tables 4–5, for PD, LQR, SMC, FLC.
-struct PaperRow {
-    metric: &'static str,
-    values: [f64; 4],
+/// One row of the paper's Tables 4–5: a metric and its value for PD, LQR, SMC, FLC (the order
+/// of `Strategy::ALL`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PaperRow {
+    /// The metric as the tables print it, e.g. `settling time (s)`.
+    pub metric: &'static str,
+    pub values: [f64; 4],
 }
 
 /// Table 4: linear distance position x (times in s, limits in cm).
-const PAPER_TABLE_4: [PaperRow; 5] = [
+pub const PAPER_TABLE_4: [PaperRow; 5] = [
     PaperRow {
         metric: "rise time (s)",
         values: [2.0, 0.2, 0.5, 0.5],
@@ -46,7 +49,7 @@ const PAPER_TABLE_4: [PaperRow; 5] = [
 ];
 
 /// Table 5: angular position θ (times in s, limits in rad; the paper's "cm" label is a typo).
-const PAPER_TABLE_5: [PaperRow; 5] = [
+pub const PAPER_TABLE_5: [PaperRow; 5] = [
     PaperRow {
         metric: "rise time (s)",
         values: [0.2, 0.1, 0.1, 0.1],

@@ -145,3 +145,132 @@ fn bad_files_fail_with_one_line() {
             .success()
     );
 }
+
+/// The in-memory reading analyze did before it streamed: all samples, stably sorted by stamp,
+/// times from the earliest stamp of any signal, of equal times the last message.
+fn in_memory_series(samples: &[(i64, f64)], origin_ns: i64) -> (Vec<f64>, Vec<f64>) {
+    let mut sorted = samples.to_vec();
+    sorted.sort_by_key(|(t, _)| *t);
+    let (mut t, mut y) = (Vec::new(), Vec::<f64>::new());
+    for (time_ns, value) in sorted {
+        let time_s = (time_ns - origin_ns) as f64 * 1e-9;
+        if t.last() == Some(&time_s) {
+            *y.last_mut().unwrap() = value;
+        } else {
+            t.push(time_s);
+            y.push(value);
+        }
+    }
+    (t, y)
+}
+
+fn metric_bits(value: serde_json::Value) -> Vec<(String, Option<u64>)> {
+    value
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(name, _)| *name != "options")
+        .map(|(name, v)| (name.clone(), v.as_f64().map(f64::to_bits)))
+        .collect()
+}
+
+#[test]
+fn streamed_analyze_equals_the_in_memory_metrics_on_long_and_unordered_signals() {
+    use balancebot::analyze::{AnalyzeOptions, analyze_bag};
+    use balancebot::metrics::{ResponseOptions, response_metrics, voltage_metrics};
+    use balancebot_msgs::builtin_interfaces::Time;
+    use balancebot_msgs::std_msgs::Header;
+    use balancebot_msgs::{RosMessage, StateEstimate, VoltageCommand, cdr};
+    use rosbag::{BagWriter, TopicSpec, WriterOptions, qos::Qos};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let bag = tmp.path().join("long");
+    let mut writer = BagWriter::create(&bag, WriterOptions::default()).unwrap();
+    let spec = |name: &str, type_name: &str| {
+        let schema = balancebot_msgs::ros2msg_schema(type_name).unwrap();
+        TopicSpec::new(name, type_name, &schema, &[Qos::reliable()]).unwrap()
+    };
+    let state = writer
+        .add_topic(spec("/state", StateEstimate::TYPE_NAME))
+        .unwrap();
+    let voltage = writer
+        .add_topic(spec("/voltage_command", VoltageCommand::TYPE_NAME))
+        .unwrap();
+    // /state: in stamp order, > 2 spill buffers long, with re-sent stamps whose second copy
+    // differs (the last one wins); /voltage_command: stamps swapped in pairs (sorted in memory)
+    let count = 150_001_i64;
+    let start_ns = 5_000_000_123_i64;
+    let (mut tilt, mut position, mut volts) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..count {
+        let stamp_ns = start_ns + 1_000_000 * k;
+        let t_s = k as f64 * 1e-3;
+        let copies = if k % 9973 == 0 { 2 } else { 1 };
+        for copy in 0..copies {
+            let message = StateEstimate {
+                header: Header::new(Time::from_nanos(stamp_ns).unwrap(), "base_link"),
+                position: 0.05 * (-t_s / 20.0).exp() * (0.7 * t_s).sin() + copy as f64 * 1e-3,
+                velocity: 0.0,
+                tilt: 0.1 * (-t_s / 30.0).exp() * (1.3 * t_s).sin() - copy as f64 * 1e-3,
+                tilt_rate: 0.0,
+            };
+            tilt.push((stamp_ns, message.tilt));
+            position.push((stamp_ns, message.position));
+            let data = cdr::encode(&message).unwrap();
+            writer
+                .write(state, stamp_ns as u64, stamp_ns as u64, &data)
+                .unwrap();
+        }
+        let swapped_ns = start_ns - 500_000 + 1_000_000 * (k ^ 1);
+        let command = VoltageCommand {
+            header: Header::new(Time::from_nanos(swapped_ns).unwrap(), ""),
+            voltage: 12.0 * (0.01 * swapped_ns as f64 * 1e-6).cos() * (-t_s / 50.0).exp(),
+            saturated: false,
+        };
+        volts.push((swapped_ns, command.voltage));
+        let data = cdr::encode(&command).unwrap();
+        writer
+            .write(voltage, stamp_ns as u64, stamp_ns as u64, &data)
+            .unwrap();
+    }
+    writer.finish().unwrap();
+
+    let results = analyze_bag(&bag, &AnalyzeOptions::default()).unwrap();
+    let origin_ns = [&tilt, &position, &volts]
+        .iter()
+        .flat_map(|s| s.iter().map(|(t, _)| *t))
+        .min()
+        .unwrap();
+    let response = ResponseOptions::default();
+    for result in &results {
+        let (expected, length) = match result.signal.as_str() {
+            "theta" | "x" => {
+                let series = if result.signal == "theta" {
+                    &tilt
+                } else {
+                    &position
+                };
+                let (t, y) = in_memory_series(series, origin_ns);
+                let metrics = response_metrics(&t, &y, &response).unwrap();
+                (serde_json::to_value(metrics).unwrap(), t.len())
+            }
+            "voltage" => {
+                let (t, v) = in_memory_series(&volts, origin_ns);
+                let metrics = voltage_metrics(&t, &v, None).unwrap();
+                (serde_json::to_value(metrics).unwrap(), t.len())
+            }
+            other => panic!("unexpected signal {other}"),
+        };
+        assert_eq!(result.samples, length, "{}", result.signal);
+        let got: Vec<(String, Option<u64>)> = result
+            .metrics
+            .iter()
+            .map(|(name, v)| (name.clone(), v.map(f64::to_bits)))
+            .collect();
+        assert_eq!(got, metric_bits(expected), "{}", result.signal);
+    }
+    assert_eq!(results.len(), 3);
+    assert_eq!(
+        results[0].samples, count as usize,
+        "re-sent stamps count once"
+    );
+}

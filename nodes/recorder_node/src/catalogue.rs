@@ -9,9 +9,13 @@ use ros2_client::qos::History;
 use rosbag::qos::Qos;
 use rosnode::{qos, topics};
 
-/// Samples a recorder's reader holds before it falls behind: a lockstep run produces
-/// thousands of messages per second, and a reliable keep-last reader that overflows drops.
-const RECORDER_DEPTH: usize = 1000;
+/// Samples a recorder's reader holds before it falls behind. A reliable keep-last reader
+/// whose application has not taken its samples evicts the oldest, so the depth is the longest
+/// the recorder may be descheduled without loss: 1 s at 100,000 msg/s. With 1000 (before) the
+/// recorder and a bare subscriber alike lost up to 7 % at 10,000–100,000 msg/s on the loaded
+/// 2-core machine, in holes mid-stream (`recorder_bench`, BENCHMARKS.md); with 100,000 none.
+/// The cache only fills while the recorder lags, so the depth costs memory only then.
+const RECORDER_DEPTH: usize = 100_000;
 
 /// One topic of the table.
 #[derive(Clone, Debug)]

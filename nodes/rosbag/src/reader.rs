@@ -1,5 +1,8 @@
 //! Streaming bag reader: a rosbag2 folder (metadata.yaml, split files in order) or a bare
-//! `.mcap` file, memory-mapped so memory stays flat whatever the size.
+//! `.mcap` file. Passes over the messages read the file through one chunk-sized buffer (plain
+//! reads: pages of a memory map stay in the process's resident set once touched, so a map would
+//! grow RSS to the file's size); the summary and the magic checks use a map, which touches only
+//! the few pages they read.
 //!
 //! Topics come from the MCAP channels, never from metadata.yaml (rosbag2 itself has written
 //! metadata.yaml files whose QoS text disagrees with the channels); metadata.yaml only gives
@@ -10,6 +13,7 @@ use mcap::records::Record;
 use memmap2::Mmap;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 /// Channel-metadata keys rosbag2 writes.
@@ -236,7 +240,7 @@ impl Bag {
         for path in &self.files {
             let file = map_file(path, true)?;
             if !summarise_file(&file, &mut contents)? {
-                scan_file(&file, &mut contents, &mut |_, _| Ok(()))?;
+                scan_file(&file.path, &mut contents, &mut |_, _| Ok(()))?;
             }
         }
         Ok(contents)
@@ -250,8 +254,8 @@ impl Bag {
     {
         let mut contents = BagContents::default();
         for path in &self.files {
-            let file = map_file(path, true)?;
-            scan_file(&file, &mut contents, &mut on_message)?;
+            map_file(path, true)?;
+            scan_file(path, &mut contents, &mut on_message)?;
         }
         Ok(contents)
     }
@@ -341,20 +345,34 @@ fn summarise_file(file: &MappedFile, contents: &mut BagContents) -> Result<bool,
     Ok(true)
 }
 
-/// Reads one file's data section record by record (chunks decompressed one at a time).
-fn scan_file<F>(
-    file: &MappedFile,
-    contents: &mut BagContents,
-    on_message: &mut F,
-) -> Result<(), BagError>
+/// Reads one file's data section record by record, chunks decompressed one at a time into the
+/// reader's own buffer (memory: about one chunk, whatever the file's size).
+fn scan_file<F>(path: &Path, contents: &mut BagContents, on_message: &mut F) -> Result<(), BagError>
 where
     F: FnMut(&Topic, MessageView<'_>) -> Result<(), String>,
 {
-    let records = mcap::read::ChunkFlattener::new(&file.map)
-        .map_err(|e| BagError::new(&file.path, mcap_problem(&e)))?;
+    let mut input = File::open(path).map_err(|e| io_error(path, e))?;
+    let length = input.metadata().map_err(|e| io_error(path, e))?.len();
+    let fail = |e: mcap::McapError| BagError::new(path, mcap_problem(&e));
+    let mut reader = mcap::sans_io::LinearReader::new_with_options(
+        mcap::sans_io::LinearReaderOptions::default()
+            // a damaged length field cannot make the reader allocate more than the file holds
+            .with_record_length_limit(usize::try_from(length).unwrap_or(usize::MAX))
+            .with_validate_chunk_crcs(false),
+    );
     let mut state = FileState::default();
-    for record in records {
-        let record = record.map_err(|e| BagError::new(&file.path, mcap_problem(&e)))?;
+    while let Some(event) = reader.next_event() {
+        let (opcode, data) = match event.map_err(fail)? {
+            mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
+                let read = input
+                    .read(reader.insert(need))
+                    .map_err(|e| io_error(path, e))?;
+                reader.notify_read(read);
+                continue;
+            }
+            mcap::sans_io::LinearReadEvent::Record { opcode, data } => (opcode, data),
+        };
+        let record = mcap::parse_record(opcode, data).map_err(fail)?;
         match record {
             Record::Schema { header, data } => {
                 state.schemas.insert(
@@ -383,7 +401,7 @@ where
             Record::Message { header, data } => {
                 let Some(&index) = state.channels.get(&header.channel_id) else {
                     return Err(BagError::new(
-                        &file.path,
+                        path,
                         Problem::Corrupt(format!(
                             "a message refers to unknown channel {}",
                             header.channel_id
@@ -403,10 +421,7 @@ where
                     },
                 )
                 .map_err(|message| {
-                    BagError::new(
-                        &file.path,
-                        Problem::Decode(format!("{}: {message}", topic.name)),
-                    )
+                    BagError::new(path, Problem::Decode(format!("{}: {message}", topic.name)))
                 })?;
                 note_time(contents, header.log_time, header.log_time);
             }

@@ -3,13 +3,16 @@
 //!
 //! Each line is tab-separated: `topic`, `log_time` ns, `publish_time` ns, the CDR bytes in
 //! hex, then for StateEstimate `stamp_ns position velocity tilt tilt_rate` and for
-//! VoltageCommand `stamp_ns voltage saturated` (floats printed so they parse back exactly).
+//! VoltageCommand `stamp_ns voltage saturated`, for AppliedDisturbance `stamp_ns value`
+//! (floats printed so they parse back exactly).
 //! The last line is `end<TAB>complete<TAB>N` or `end<TAB>cut<TAB>N<TAB>reason` (exit status 1).
+//! With `--schemas` it prints only one line per topic: `schema`, `topic`, `type`, and the
+//! ros2msg schema text with `\`, tab and newline escaped as `\\`, `\t`, `\n`.
 //! A `.mcap` file without its end (a killed recorder) is read with the `mcap` crate record by
 //! record, every message before the first unreadable record, so what a crash kept can be
 //! counted independently of `balancebot bag recover`.
 
-use balancebot_msgs::{RosMessage, StateEstimate, VoltageCommand, cdr};
+use balancebot_msgs::{AppliedDisturbance, RosMessage, StateEstimate, VoltageCommand, cdr};
 use clap::Parser;
 use rosbag::Bag;
 use std::fmt::Write as _;
@@ -26,6 +29,9 @@ struct Options {
     /// Only these topics (absolute names).
     #[arg(long, num_args = 1..)]
     topics: Vec<String>,
+    /// Print each topic's type and schema text instead of the messages.
+    #[arg(long)]
+    schemas: bool,
 }
 
 fn fields(type_name: &str, data: &[u8]) -> String {
@@ -48,6 +54,10 @@ fn fields(type_name: &str, data: &[u8]) -> String {
                 c.voltage,
                 c.saturated
             ),
+            Err(e) => format!("\tundecodable: {e}"),
+        },
+        AppliedDisturbance::TYPE_NAME => match cdr::decode::<AppliedDisturbance>(data) {
+            Ok(d) => format!("\t{}\t{:?}", d.header.stamp.as_nanos(), d.value),
             Err(e) => format!("\tundecodable: {e}"),
         },
         _ => String::new(),
@@ -109,8 +119,39 @@ fn read_unfinished(
     Err(format!("{}: no end magic", path.display()))
 }
 
+fn escape(text: &str) -> String {
+    text.replace('\\', "\\\\")
+        .replace('\t', "\\t")
+        .replace('\n', "\\n")
+}
+
+/// `--schemas`: one line per topic.
+fn print_schemas(options: &Options) -> ExitCode {
+    let contents = match Bag::open(&options.bag).and_then(|bag| bag.contents()) {
+        Ok(contents) => contents,
+        Err(e) => {
+            eprintln!("bag_dump: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    for topic in &contents.topics {
+        if options.topics.is_empty() || options.topics.contains(&topic.name) {
+            println!(
+                "schema\t{}\t{}\t{}",
+                topic.name,
+                topic.type_name,
+                escape(&topic.schema_text)
+            );
+        }
+    }
+    ExitCode::SUCCESS
+}
+
 fn main() -> ExitCode {
     let options = Options::parse();
+    if options.schemas {
+        return print_schemas(&options);
+    }
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut count: u64 = 0;
