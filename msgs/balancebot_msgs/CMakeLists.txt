@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VoltageCommand.msg"
   "msg/AppliedDisturbance.msg"
   "msg/ControllerStatus.msg"
+  "msg/BridgeStatus.msg"
   "srv/SetStrategy.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -73,6 +73,44 @@ pub struct ControllerStatus {
 }
 ros_message!(ControllerStatus, "balancebot_msgs", "ControllerStatus");
 
+/// The hardware bridge's arming, link and fault state (`hw_bridge/status`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BridgeStatus {
+    pub header: Header,
+    pub armed: bool,
+    /// `up` | `connecting` | `down`.
+    pub link: String,
+    /// `calibrating` | `kalman` | `complementary`.
+    pub estimator: String,
+    /// `BridgeStatus::FAULT_*` bits raised since the previous status message.
+    pub faults: u32,
+    pub last_fault: String,
+    /// The MCU's active fault bits (docs/protocol.md, section 7).
+    pub mcu_faults: u32,
+    pub bad_frames: u64,
+    pub frames_ok: u64,
+    /// s, NaN before the first command.
+    pub command_age: f64,
+    /// V.
+    pub voltage: f64,
+    pub reconnects: u32,
+}
+ros_message!(BridgeStatus, "balancebot_msgs", "BridgeStatus");
+
+impl BridgeStatus {
+    pub const FAULT_LINK_TIMEOUT: u32 = 1 << 0;
+    pub const FAULT_LINK_CLOSED: u32 = 1 << 1;
+    pub const FAULT_COMMAND_TIMEOUT: u32 = 1 << 2;
+    pub const FAULT_TILT_CUTOFF: u32 = 1 << 3;
+    pub const FAULT_VOLTAGE_LIMITED: u32 = 1 << 4;
+    pub const FAULT_ESTIMATE_STALE: u32 = 1 << 5;
+    pub const FAULT_BAD_FRAME: u32 = 1 << 6;
+    pub const FAULT_MCU_FAULT: u32 = 1 << 7;
+    pub const FAULT_MCU_DISARMED: u32 = 1 << 8;
+    pub const FAULT_ARM_REFUSED: u32 = 1 << 9;
+    pub const FAULT_NON_FINITE_COMMAND: u32 = 1 << 10;
+}
+
 /// `balancebot_msgs/srv/SetStrategy` (marker type naming the service).
 #[derive(Clone, Copy, Debug)]
 pub struct SetStrategy;

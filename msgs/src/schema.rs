@@ -88,6 +88,12 @@ const DEFINITIONS: &[(&str, &str, &str, &str)] = &[
     ),
     (
         "balancebot_msgs",
+        "msg",
+        "BridgeStatus",
+        include_str!("../balancebot_msgs/msg/BridgeStatus.msg"),
+    ),
+    (
+        "balancebot_msgs",
         "srv",
         "SetStrategy",
         include_str!("../balancebot_msgs/srv/SetStrategy.srv"),
@@ -240,6 +246,7 @@ mod tests {
             "balancebot_msgs/msg/VoltageCommand",
             "balancebot_msgs/msg/AppliedDisturbance",
             "balancebot_msgs/msg/ControllerStatus",
+            "balancebot_msgs/msg/BridgeStatus",
             "balancebot_msgs/srv/SetStrategy_Request",
             "balancebot_msgs/srv/SetStrategy_Response",
         ];

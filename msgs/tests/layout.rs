@@ -195,6 +195,8 @@ fn malformed_samples_are_errors_not_panics() {
 fn type_names_follow_ros_conventions() {
     assert_eq!(Imu::TYPE_NAME, "sensor_msgs/msg/Imu");
     assert_eq!(Imu::DDS_TYPE_NAME, "sensor_msgs::msg::dds_::Imu_");
+    // ros2-client's own spelling exists only with the `dds` feature
+    #[cfg(feature = "dds")]
     assert_eq!(Imu::message_type_name().dds_msg_type(), Imu::DDS_TYPE_NAME);
     assert_eq!(Clock::TYPE_NAME, "rosgraph_msgs/msg/Clock");
     assert_eq!(Trigger::TYPE_NAME, "std_srvs/srv/Trigger");

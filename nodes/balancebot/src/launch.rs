@@ -42,11 +42,43 @@ impl TimeMode {
     }
 }
 
+/// The process on the plant side of the loop: both publish the same topics with the same
+/// types and QoS and take the same command, so the controller and disturbance nodes do not
+/// know which one runs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlantSide {
+    /// `plant_sim`: the simulated plant of the setup.
+    Sim,
+    /// `hw_bridge`: a robot (or `mcu_emulator`) behind a serial port.
+    Hw {
+        /// The serial device, e.g. `/dev/ttyACM0` or an emulator's `--link` path.
+        port: PathBuf,
+        /// Forward the scenario's disturbance to the microcontroller as the HIL-only frame
+        /// (only an emulator acts on it; a real robot is pushed by hand).
+        forward_disturbance: bool,
+    },
+}
+
+impl PlantSide {
+    /// The node (and binary) name of this side.
+    pub fn node_name(&self) -> &'static str {
+        match self {
+            PlantSide::Sim => setup::PLANT_NODE,
+            PlantSide::Hw { .. } => HW_BRIDGE_NODE,
+        }
+    }
+}
+
+/// The hardware bridge's node and binary name.
+pub const HW_BRIDGE_NODE: &str = "hw_bridge";
+
 /// What `balancebot run` was asked to do.
 #[derive(Clone, Debug)]
 pub struct LaunchOptions {
     pub strategy: Strategy,
     pub time: TimeMode,
+    /// Which node closes the loop: plant_sim or the hardware bridge.
+    pub plant: PlantSide,
     /// Where the run's files go (parameter files, node logs, trajectory).
     pub run_dir: PathBuf,
     /// How long the nodes may take to connect.
@@ -188,33 +220,52 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
             .set_override(node, key, &value)
             .map_err(|e| e.to_string())
     };
+    let plant_node = options.plant.node_name();
+    if let PlantSide::Hw {
+        port,
+        forward_disturbance,
+    } = &options.plant
+    {
+        if options.time != TimeMode::Realtime {
+            return Err("--plant hw runs in real time only (a robot cannot wait for a command): use --time realtime".into());
+        }
+        set(
+            &mut parameters,
+            plant_node,
+            "port",
+            yaml_string(&port.display().to_string()),
+        )?;
+        // the launcher runs a scenario end to end: arm once calibrated and upright
+        set(&mut parameters, plant_node, "arm_on_start", "true".into())?;
+        set(
+            &mut parameters,
+            plant_node,
+            "hil.forward_disturbance",
+            forward_disturbance.to_string(),
+        )?;
+    }
+    set(&mut parameters, plant_node, "run.time_mode", mode.into())?;
     set(
         &mut parameters,
-        setup::PLANT_NODE,
-        "run.time_mode",
-        mode.into(),
-    )?;
-    set(
-        &mut parameters,
-        setup::PLANT_NODE,
+        plant_node,
         "run.control_period_s",
         format!("{:?}", setup.controller.control_period_s),
     )?;
     set(
         &mut parameters,
-        setup::PLANT_NODE,
+        plant_node,
         "run.duration_s",
         format!("{:?}", setup.run.duration_s),
     )?;
     set(
         &mut parameters,
-        setup::PLANT_NODE,
+        plant_node,
         "run.wait_for_disturbance",
         with_disturbance.to_string(),
     )?;
     set(
         &mut parameters,
-        setup::PLANT_NODE,
+        plant_node,
         "run.trajectory_csv",
         format!("'{}'", trajectory_path.display()),
     )?;
@@ -277,7 +328,12 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
         )?;
     }
 
-    let mut nodes_to_start: Vec<&'static str> = vec!["controller", "plant_sim"];
+    let mut nodes_to_start: Vec<&'static str> = vec!["controller", plant_node];
+    // In realtime the disturbance node's schedule runs from its own start, and the plant side
+    // only closes the loop once connected (hw_bridge: calibrated and armed, which takes
+    // seconds), so it starts when the plant is ready; in lockstep it follows /clock and must
+    // be up before the first tick.
+    let deferred_disturbance = with_disturbance && options.time == TimeMode::Realtime;
     if with_disturbance {
         nodes_to_start.insert(0, "disturbance");
     }
@@ -300,8 +356,13 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
     };
     let mut processes: Vec<NodeProcess> = Vec::new();
     let (lines_tx, lines_rx) = mpsc::channel::<String>();
+    let mut deferred: Option<(&'static str, PathBuf)> = None;
     for (name, params_file) in nodes_to_start.iter().zip(&params_files) {
-        let is_plant = *name == "plant_sim";
+        if deferred_disturbance && *name == "disturbance" {
+            deferred = Some((name, params_file.clone()));
+            continue;
+        }
+        let is_plant = *name == plant_node;
         let stdout = if is_plant {
             Stdio::piped()
         } else {
@@ -333,7 +394,7 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
         }
     }
     drop(lines_tx);
-    let result = supervise(setup, options, &mut processes, &lines_rx);
+    let result = supervise(setup, options, &mut processes, &lines_rx, deferred);
     let mut exit_codes: Vec<(&str, Option<i32>)> = processes
         .iter_mut()
         .map(|p| (p.name, p.stop(Duration::from_secs(5))))
@@ -402,6 +463,7 @@ pub fn provenance_entries(
         ("scenario_source".into(), setup.scenario.clone()),
         ("preset".into(), setup.preset.clone()),
         ("time_mode".into(), options.time.name().to_string()),
+        ("plant_side".into(), options.plant.node_name().to_string()),
         (
             "software_version".into(),
             env!("CARGO_PKG_VERSION").to_string(),
@@ -422,6 +484,9 @@ pub fn provenance_entries(
         ),
         ("duration_s".into(), setup.run.duration_s.to_string()),
     ];
+    if let PlantSide::Hw { port, .. } = &options.plant {
+        entries.push(("serial_port".into(), port.display().to_string()));
+    }
     if let Some(revision) = git_revision(&options.bin_dir) {
         entries.push(("git_revision".into(), revision));
     }
@@ -534,11 +599,14 @@ fn start_recorder(
     })
 }
 
+/// Watches the nodes until the plant side exits after its run; `start_when_ready` is started
+/// once the plant's ready line arrives.
 fn supervise(
     setup: &Setup,
     options: &LaunchOptions,
-    processes: &mut [NodeProcess],
+    processes: &mut Vec<NodeProcess>,
     lines: &mpsc::Receiver<String>,
+    mut start_when_ready: Option<(&'static str, PathBuf)>,
 ) -> Result<(), String> {
     let started = Instant::now();
     let mut ready = false;
@@ -547,7 +615,7 @@ fn supervise(
     loop {
         for p in processes.iter_mut() {
             if let Ok(Some(status)) = p.child.try_wait() {
-                if p.name == "plant_sim" && status.success() && ready {
+                if p.name == options.plant.node_name() && status.success() && ready {
                     return Ok(());
                 }
                 return Err(format!(
@@ -564,19 +632,30 @@ fn supervise(
                     "balancebot run: nodes connected after {:.2} s",
                     started.elapsed().as_secs_f64()
                 );
+                if let Some((name, params_file)) = start_when_ready.take() {
+                    processes.push(spawn(name, options, &params_file, Stdio::null())?);
+                }
             }
-            Ok(line) => eprintln!("[plant_sim] {line}"),
+            Ok(line) => eprintln!("[{}] {line}", options.plant.node_name()),
             Err(mpsc::RecvTimeoutError::Timeout) | Err(mpsc::RecvTimeoutError::Disconnected) => {}
         }
         if !ready && started.elapsed() > options.discovery_timeout {
             let names: Vec<&str> = processes.iter().map(|p| p.name).collect();
             return Err(format!(
-                "the nodes ({}) found no peers within {:.0} s: plant_sim never received a command. \
-                 Check that they share ROS_DOMAIN_ID and a discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE={}); logs in {}",
+                "the nodes ({}) found no peers within {:.0} s: {} never received a command. \
+                 Check that they share ROS_DOMAIN_ID and a discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE={}){}; logs in {}",
                 names.join(", "),
                 options.discovery_timeout.as_secs_f64(),
+                options.plant.node_name(),
                 std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
                     .unwrap_or_else(|_| "LOCALHOST (set by the launcher)".into()),
+                match &options.plant {
+                    PlantSide::Sim => String::new(),
+                    PlantSide::Hw { port, .. } => format!(
+                        ", and that {} answers (the bridge is ready once the link is up, the gyro is calibrated and the motors are armed)",
+                        port.display()
+                    ),
+                },
                 options.run_dir.display()
             ));
         }

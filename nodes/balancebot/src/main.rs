@@ -70,26 +70,37 @@ enum Command {
         /// Control law.
         #[arg(long, value_enum, default_value = "lqr")]
         controller: StrategyChoice,
-        /// The plant side: `sim` (plant_sim node) or `hw` (hardware bridge).
+        /// The plant side: `sim` (plant_sim node) or `hw` (the hw_bridge node on a serial port:
+        /// a robot, or `mcu_emulator` for hardware-in-the-loop; real time only).
         #[arg(long, value_enum, default_value = "sim")]
         plant: PlantSide,
+        /// Serial device of the robot's microcontroller (with --plant hw), e.g. /dev/ttyACM0 or
+        /// the --link path of an mcu_emulator.
+        #[arg(long, value_name = "DEVICE", required_if_eq("plant", "hw"))]
+        port: Option<PathBuf>,
+        /// With --plant hw: send the scenario's disturbance to the microcontroller as the
+        /// HIL-only frame, so an mcu_emulator applies the push (a real robot ignores it).
+        #[arg(long, requires = "port")]
+        hil_disturbance: bool,
         /// Plant model of plant_sim; also picks the preset meant for it unless --preset is given.
         #[arg(long, value_enum)]
         model: Option<PlantChoice>,
         /// Time mode: `lockstep` (sim time, one control period per command, deterministic) or
-        /// `realtime` (wall clock at the control rate).
-        #[arg(long, value_enum, default_value = "lockstep")]
-        time: balancebot::launch::TimeMode,
+        /// `realtime` (wall clock at the control rate). Default: lockstep with --plant sim,
+        /// realtime with --plant hw (the only mode hardware has).
+        #[arg(long, value_enum)]
+        time: Option<balancebot::launch::TimeMode>,
         /// Preset: `paper`, `nonlinear-12v`, or a file.
         #[arg(long, value_name = "NAME|FILE")]
         preset: Option<String>,
         /// Scenario: `paper-impulse` (default), `initial-tilt`, `quiet`, or a file.
         #[arg(long, value_name = "NAME|FILE")]
         scenario: Option<String>,
-        /// Extra ROS 2 parameter file(s), applied after the preset and scenario.
+        /// Extra ROS 2 parameter file(s), applied after the preset and scenario (a `hw_bridge:`
+        /// section configures the bridge with --plant hw).
         #[arg(long = "params-file", value_name = "FILE")]
         params_files: Vec<PathBuf>,
-        /// Override one parameter, e.g. `controller.pd.kp:=3.0`.
+        /// Override one parameter, e.g. `controller.pd.kp:=3.0` or `hw_bridge.estimator:=kalman`.
         #[arg(long = "param", short = 'p', value_name = "NODE.KEY:=VALUE")]
         params: Vec<String>,
         /// Folder for the run's parameter files, node logs and trajectory (default bags/<run-id>.run,
@@ -361,6 +372,8 @@ fn run(command: Command) -> Result<(), String> {
         Command::Run {
             controller,
             plant,
+            port,
+            hil_disturbance,
             model,
             time,
             preset,
@@ -374,9 +387,21 @@ fn run(command: Command) -> Result<(), String> {
             bag,
             no_record,
         } => {
-            if plant == PlantSide::Hw {
-                return Err("--plant hw needs the hw_bridge node, which is not built yet (see the hardware-bridge issue)".into());
-            }
+            let plant = match (plant, port) {
+                (PlantSide::Sim, None) => balancebot::launch::PlantSide::Sim,
+                (PlantSide::Sim, Some(_)) => {
+                    return Err("--port is for --plant hw (plant_sim has no serial port)".into());
+                }
+                (PlantSide::Hw, Some(port)) => balancebot::launch::PlantSide::Hw {
+                    port,
+                    forward_disturbance: hil_disturbance,
+                },
+                (PlantSide::Hw, None) => return Err("--plant hw needs --port DEVICE".into()),
+            };
+            let time = time.unwrap_or(match plant {
+                balancebot::launch::PlantSide::Sim => balancebot::launch::TimeMode::Lockstep,
+                balancebot::launch::PlantSide::Hw { .. } => balancebot::launch::TimeMode::Realtime,
+            });
             let choices = Choices {
                 plant: model.map(plant_model),
                 preset,
@@ -399,6 +424,7 @@ fn run(command: Command) -> Result<(), String> {
             let options = balancebot::launch::LaunchOptions {
                 strategy,
                 time,
+                plant,
                 run_dir: run_dir.clone(),
                 discovery_timeout: std::time::Duration::from_secs_f64(discovery_timeout_s.max(0.1)),
                 bin_dir: balancebot::launch::default_bin_dir(),

@@ -40,6 +40,10 @@ pub enum FrameType {
     Arm = 0x02,
     Disarm = 0x03,
     HostHeartbeat = 0x04,
+    /// Informative: which IMU sample the last motor command was computed from.
+    CommandOrigin = 0x05,
+    /// Hardware-in-the-loop only: a push on the emulated body; firmware ignores it.
+    ExternalInput = 0x10,
     Imu = 0x81,
     Encoders = 0x82,
     McuHeartbeat = 0x83,
@@ -47,11 +51,13 @@ pub enum FrameType {
 }
 
 impl FrameType {
-    pub const ALL: [FrameType; 8] = [
+    pub const ALL: [FrameType; 10] = [
         FrameType::MotorCommand,
         FrameType::Arm,
         FrameType::Disarm,
         FrameType::HostHeartbeat,
+        FrameType::CommandOrigin,
+        FrameType::ExternalInput,
         FrameType::Imu,
         FrameType::Encoders,
         FrameType::McuHeartbeat,
@@ -73,6 +79,8 @@ impl FrameType {
             FrameType::Arm => 4,
             FrameType::Disarm => 1,
             FrameType::HostHeartbeat => 4,
+            FrameType::CommandOrigin => 4,
+            FrameType::ExternalInput => 8,
             FrameType::Imu => 16,
             FrameType::Encoders => 12,
             FrameType::McuHeartbeat => 14,
@@ -124,6 +132,22 @@ impl MotorCommand {
 
     pub fn zero() -> MotorCommand {
         MotorCommand::from_volts(0.0, 0.0)
+    }
+}
+
+/// [`Message::ExternalInput`] from SI values, rounded to mN and mN·m and saturated to i32; a
+/// non-finite value becomes 0 (no push), so the frame is always well-formed.
+pub fn external_input(body_force_n: f64, pitch_torque_n_m: f64) -> Message {
+    let milli = |v: f64| {
+        if v.is_finite() {
+            (v * 1000.0).round() as i32
+        } else {
+            0
+        }
+    };
+    Message::ExternalInput {
+        body_force_mn: milli(body_force_n),
+        pitch_torque_mn_m: milli(pitch_torque_n_m),
     }
 }
 
@@ -226,6 +250,17 @@ pub enum Message {
     HostHeartbeat {
         host_time_ms: u32,
     },
+    /// Sent right after a [`Message::MotorCommand`]: the `timestamp_us` of the IMU sample the
+    /// command was computed from (informative: latency measurement; firmware may ignore it).
+    CommandOrigin {
+        sample_timestamp_us: u32,
+    },
+    /// Hardware-in-the-loop only: the emulator pushes its simulated body with this force (mN,
+    /// at the centre of mass, forward positive) and pitch torque (mN·m); firmware ignores it.
+    ExternalInput {
+        body_force_mn: i32,
+        pitch_torque_mn_m: i32,
+    },
     Imu(ImuSample),
     Encoders(EncoderSample),
     McuHeartbeat(McuStatus),
@@ -251,6 +286,8 @@ impl Message {
             Message::Arm => FrameType::Arm,
             Message::Disarm { .. } => FrameType::Disarm,
             Message::HostHeartbeat { .. } => FrameType::HostHeartbeat,
+            Message::CommandOrigin { .. } => FrameType::CommandOrigin,
+            Message::ExternalInput { .. } => FrameType::ExternalInput,
             Message::Imu(_) => FrameType::Imu,
             Message::Encoders(_) => FrameType::Encoders,
             Message::McuHeartbeat(_) => FrameType::McuHeartbeat,
@@ -271,6 +308,16 @@ impl Message {
             Message::Disarm { reason } => out.push(*reason),
             Message::HostHeartbeat { host_time_ms } => {
                 out.extend_from_slice(&host_time_ms.to_le_bytes())
+            }
+            Message::CommandOrigin {
+                sample_timestamp_us,
+            } => out.extend_from_slice(&sample_timestamp_us.to_le_bytes()),
+            Message::ExternalInput {
+                body_force_mn,
+                pitch_torque_mn_m,
+            } => {
+                out.extend_from_slice(&body_force_mn.to_le_bytes());
+                out.extend_from_slice(&pitch_torque_mn_m.to_le_bytes());
             }
             Message::Imu(s) => {
                 out.extend_from_slice(&s.timestamp_us.to_le_bytes());
@@ -331,6 +378,13 @@ impl Message {
             FrameType::Disarm => Message::Disarm { reason: r.u8() },
             FrameType::HostHeartbeat => Message::HostHeartbeat {
                 host_time_ms: r.u32(),
+            },
+            FrameType::CommandOrigin => Message::CommandOrigin {
+                sample_timestamp_us: r.u32(),
+            },
+            FrameType::ExternalInput => Message::ExternalInput {
+                body_force_mn: r.i32(),
+                pitch_torque_mn_m: r.i32(),
             },
             FrameType::Imu => Message::Imu(ImuSample {
                 timestamp_us: r.u32(),
@@ -789,6 +843,7 @@ mod tests {
         );
         assert_eq!(wire.iter().filter(|b| **b == 0).count(), 1);
         let frames = FrameDecoder::new().feed(&wire);
+        assert_eq!(frames.len(), 1);
         assert_eq!(
             frames,
             vec![Ok(Frame {
@@ -796,5 +851,45 @@ mod tests {
                 message: msg
             })]
         );
+    }
+
+    #[test]
+    fn hil_and_origin_frames_round_trip() {
+        let messages = [
+            external_input(1.05, -0.25),
+            external_input(f64::NAN, 1e12),
+            Message::CommandOrigin {
+                sample_timestamp_us: 0xDEAD_BEEF,
+            },
+        ];
+        assert_eq!(
+            messages[0],
+            Message::ExternalInput {
+                body_force_mn: 1050,
+                pitch_torque_mn_m: -250
+            }
+        );
+        assert_eq!(
+            messages[1],
+            Message::ExternalInput {
+                body_force_mn: 0,
+                pitch_torque_mn_m: i32::MAX
+            }
+        );
+        let mut encoder = FrameEncoder::new();
+        let wire: Vec<u8> = messages.iter().flat_map(|m| encoder.encode(m)).collect();
+        let decoded: Vec<Message> = FrameDecoder::new()
+            .feed(&wire)
+            .into_iter()
+            .map(|r| r.unwrap().message)
+            .collect();
+        assert_eq!(decoded, messages);
+        for m in &messages {
+            assert!(m.frame_type().is_host_to_mcu());
+            assert_eq!(
+                frame_bytes(0, m).len(),
+                HEADER_LEN + m.frame_type().payload_len() + CRC_LEN
+            );
+        }
     }
 }
