@@ -413,6 +413,8 @@ def test_cyclone_framed_set_strategy_switches_the_controller(bus):
     controller = bus.start(
         "controller", {"controller": {}},
         "run.service_framing:=cyclone", "control_period_s:=0.002", "run.status_period_s:=0.02",
+        # a state comes every 10 ms below: fresh for 50 periods = 100 ms, so no stale holds
+        "run.stale_state_periods:=50",
     )
 
     def latest_status(timeout=TIMEOUT_S, predicate=lambda s: True):
@@ -462,22 +464,23 @@ def test_cyclone_framed_set_strategy_switches_the_controller(bus):
     assert after is not None and after.strategy == "smc"
     assert "warp-drive" in after.last_rejection
 
-    # StateEstimate in, VoltageCommand out (realtime: the newest state, answered with its stamp).
+    # StateEstimate in, VoltageCommand out (realtime: each state answered on arrival, with its stamp).
     states = bus.writer("rt/state", StateEstimate, reliable=True, depth=10)
     commands = bus.reader("rt/voltage_command", VoltageCommand, reliable=True, depth=100)
-    stamp = stamp_of(time.time())
-    state = StateEstimate(header=Header(stamp=stamp, frame_id="base_link"), tilt=0.05)
-
+    sent = set()
     answers = []
 
     def answered():
-        states.write(state)
-        answers.extend(c for c in take(commands, 100) if key(c.header.stamp) == key(stamp))
+        # a new stamp each time, as a sensor's: the controller answers each state once
+        stamp = stamp_of(time.time())
+        sent.add(key(stamp))
+        states.write(StateEstimate(header=Header(stamp=stamp, frame_id="base_link"), tilt=0.05))
+        answers.extend(c for c in take(commands, 100) if key(c.header.stamp) in sent)
         return answers
 
     assert wait_for(answered, 20, 0.01), f"no voltage_command for the Cyclone state; stderr: {controller.stderr}"
     t_end = time.monotonic() + 0.5
-    while time.monotonic() < t_end:  # the state re-sent, so it stays fresh: the loop runs on it
+    while time.monotonic() < t_end:  # a new state every 10 ms, each answered on arrival
         answered()
         time.sleep(0.01)
     voltages = [c.voltage for c in answers]

@@ -6,7 +6,9 @@
 //!    sinusoidal push (see [`Pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
 //!    the law's own step, measured away from the switches);
 //! 3. a peer publishes non-finite voltage commands: the plant rejects them, logs it, and its
-//!    state stays finite while the loop goes on.
+//!    state stays finite while the loop goes on;
+//! 4. a tilted plant started 1.5 s before its controller holds its initial state until the
+//!    first command, and the controller catches it from there.
 //!
 //! Every test has a ROS_DOMAIN_ID of its own and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; the
 //! children are killed on every path (drop guard) and every wait has a timeout. The tests take
@@ -687,5 +689,58 @@ fn non_finite_voltage_commands_are_rejected_and_the_plant_goes_on() {
         rows.len() as f64 > 0.5 * span / PERIOD_S,
         "{} rows in {span} s",
         rows.len()
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. a tilted start waits for its controller
+
+#[test]
+fn a_realtime_plant_holds_a_tilted_start_until_the_first_command() {
+    let _serial = serial();
+    const TILT_RAD: f64 = 0.05;
+    // Free, a 0.05 rad lean falls past the fall limit well within this.
+    const CONTROLLER_LATE: Duration = Duration::from_millis(1500);
+    // Domain 178: this test's own (the brief's range for new tests, 170–189).
+    let domain = 178;
+    let dir = scratch("hold");
+    let csv = dir.join("plant.csv");
+    let args = plant_args(&csv, &[&format!("initial_state.tilt_rad:={TILT_RAD}")]);
+    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    std::thread::sleep(CONTROLLER_LATE);
+    assert!(
+        !plant.stdout().contains(topics::READY_LINE_PREFIX),
+        "ready without any controller"
+    );
+    let _controller = Proc::spawn(
+        "controller",
+        &dir,
+        domain,
+        &["--ros-args", "-p", "run.time_mode:=realtime"],
+    );
+    plant.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
+    std::thread::sleep(Duration::from_millis(1500));
+    plant.signal("INT");
+    let exit = plant.wait(EXIT_TIMEOUT);
+    assert!(exit.success(), "plant_sim: {exit}\n{}", plant.stderr());
+
+    let rows = rows(&csv);
+    assert!(rows.len() > 500, "only {} rows", rows.len());
+    // The first row is the plant's time 0 at the first command: the initial state, untouched
+    // by the discovery time before it.
+    assert_eq!(rows[0][0], 0.0);
+    assert_eq!(
+        rows[0][3], TILT_RAD,
+        "the tilt moved before the first command"
+    );
+    assert_eq!((rows[0][1], rows[0][2], rows[0][4]), (0.0, 0.0, 0.0));
+    // ... and the controller catches it from there.
+    let worst_rad = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
+    eprintln!("largest lean after the hold: {worst_rad:.4} rad");
+    assert!(worst_rad < 0.2, "the robot leaned to {worst_rad} rad");
+    let summary = plant.stdout();
+    assert!(
+        summary.contains("initial state held"),
+        "plant_sim stdout:\n{summary}"
     );
 }

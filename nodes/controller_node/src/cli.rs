@@ -15,8 +15,10 @@ TIME MODES (run.time_mode)
              `voltage_command` with the same stamp; a repeated stamp gets the cached
              answer (the controller is not updated twice). No timer. Reproduces the
              in-process runner (`balancebot sim`) bit for bit.
-  realtime   (default) a fixed-rate loop at control_period_s on the newest state;
-             zero volts while the newest state is older than run.stale_state_periods.
+  realtime   (default) each `state` sample is answered on arrival by one
+             `voltage_command` with its stamp; nothing is commanded before the first state.
+             Once the newest state is older than run.stale_state_periods periods: zero volts
+             every control period (the watchdog) until a fresh state arrives.
 
 TOPICS (relative names, remappable with -r)
   sub  state              balancebot_msgs/msg/StateEstimate       reliable

@@ -14,7 +14,7 @@ use balancebot_msgs::{
 };
 use controller::config::{ControllerConfig, Strategy};
 use plant_sim::State;
-use ros2_client::{Node, NodeName, NodeOptions, ParameterValue};
+use ros2_client::{NodeOptions, ParameterValue};
 use rosnode::{
     LogLevel, NodeSetup, Publisher, RosArgs, RosNode, Server, Subscription, qos, topics,
 };
@@ -31,12 +31,19 @@ pub const NODE_NAME: &str = "controller";
 const BUILTIN_PARAMETERS: &str = include_str!("../../../config/presets/nonlinear-12v.yaml");
 
 /// How long one wait for a state blocks, so services and parameters stay served (lockstep).
-const LOCKSTEP_POLL: Duration = Duration::from_millis(5);
+const LOCKSTEP_WAIT_LIMIT: Duration = Duration::from_millis(5);
+
+/// Realtime: how often service requests and parameter sets are taken. Not per state: each
+/// look costs a few system calls, and a set taking effect within 5 ms is soon enough.
+const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(5);
+
+/// Realtime: how soon the watchdog looks again when it woke just before the staleness limit.
+const WATCHDOG_RECHECK: Duration = Duration::from_micros(50);
 
 /// Everything the loops read and write.
 struct Io {
+    /// Also serves the parameter services (declared parameters, validated by the gate).
     node: RosNode,
-    parameter_node: Node,
     parameter_events: Receiver<ParameterEvent>,
     states: Subscription<StateEstimate>,
     disturbances: Subscription<AppliedDisturbance>,
@@ -67,7 +74,19 @@ pub fn run() -> Result<bool, String> {
             "config/presets/nonlinear-12v.yaml (built in)",
         )
         .map_err(|e| e.to_string())?;
-    let mut node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
+    let (sender, parameter_events) = mpsc::channel();
+    // The gate validates and applies parameter sets; it needs the merged parameters, which
+    // exist only once rosnode has read the files, so it is made inside the options hook.
+    let mut node = RosNode::with_node_options(setup, &ros_args, |options, parameters, name| {
+        let run: RunConfig = parameters.read(name, "run")?;
+        let model = run
+            .design_model()
+            .map_err(|e| params::ConfigError::new(format!("design model: run.{e}")))?;
+        let gate = ParameterGate::new(name, parameters.clone(), model, sender);
+        parameter_options(options, parameters, name, &gate)
+            .map_err(|e| rosnode::NodeError::Config(params::ConfigError::new(e)))
+    })
+    .map_err(|e| e.to_string())?;
     let run: RunConfig = node.read_params("run").map_err(|e| e.to_string())?;
     let config: ControllerConfig = node
         .parameters()
@@ -99,20 +118,9 @@ pub fn run() -> Result<bool, String> {
         .server::<SetStrategy>(topics::SET_STRATEGY)
         .map_err(dds)?;
 
-    let (sender, parameter_events) = mpsc::channel();
-    let gate = ParameterGate::new(node.name(), node.parameters().clone(), model, sender);
-    let mut parameter_node = parameter_node(&node, &gate)?;
-    let spinner = parameter_node
-        .spinner()
-        .map_err(|e| format!("parameter services: {e:?}"))?;
-    std::thread::Builder::new()
-        .name("controller parameters".into())
-        .spawn(move || {
-            if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                eprintln!("parameter services stopped: {e:?}");
-            }
-        })
-        .map_err(|e| format!("parameter services thread: {e}"))?;
+    let _spinner = node
+        .spawn_spinner()
+        .map_err(|e| format!("parameter services: {e}"))?;
 
     node.log(
         LogLevel::Info,
@@ -130,7 +138,6 @@ pub fn run() -> Result<bool, String> {
     );
     let mut io = Io {
         node,
-        parameter_node,
         parameter_events,
         states,
         disturbances,
@@ -148,29 +155,29 @@ pub fn run() -> Result<bool, String> {
         TimeMode::Realtime => io.realtime(),
     }
     io.node.log(LogLevel::Info, "stopping (signal)");
-    io.parameter_node.stop_spinner();
+    io.node.inner().stop_spinner();
     Ok(true)
 }
 
-/// ros2-client's node that holds the declared parameters and serves the parameter services,
-/// named like the RosNode (rosnode creates its own node without parameter options).
-fn parameter_node(node: &RosNode, gate: &Arc<ParameterGate>) -> Result<Node, String> {
+/// `options` with every parameter declared, validated and applied through `gate`, so that
+/// ros2-client's parameter services (`ros2 param get/set/list`) serve them.
+fn parameter_options(
+    mut options: NodeOptions,
+    parameters: &params::ParameterSet,
+    name: &str,
+    gate: &Arc<ParameterGate>,
+) -> Result<NodeOptions, String> {
     let validating = Arc::clone(gate);
     let applying = Arc::clone(gate);
-    let mut options = NodeOptions::new()
-        .enable_rosout(false)
+    options = options
         .parameter_validator(Box::new(move |name, value| {
             validating.validate(name, value)
         }))
         .parameter_set_action(Box::new(move |name, value| applying.apply(name, value)));
-    for (name, value) in declared_parameters(node.parameters(), node.name())? {
+    for (name, value) in declared_parameters(parameters, name)? {
         options = options.declare_parameter(&name, value);
     }
-    let name =
-        NodeName::new(node.namespace(), node.name()).map_err(|e| format!("node name: {e:?}"))?;
-    node.context()
-        .new_node(name, options)
-        .map_err(|e| format!("parameter node: {e:?}"))
+    Ok(options)
 }
 
 fn to_state(message: &StateEstimate) -> State {
@@ -261,7 +268,7 @@ impl Io {
             };
         };
         let before = self.control.strategy();
-        let set = self.parameter_node.set_parameter(
+        let set = self.node.inner().set_parameter(
             "strategy",
             ParameterValue::String(strategy.name().to_string()),
         );
@@ -315,6 +322,7 @@ impl Io {
         let status_every = self
             .run
             .status_every_steps(self.control.switching().config());
+        let waiter = rosnode::Waiter::new();
         let mut answered: Option<VoltageCommand> = None;
         let mut pending: Option<StateEstimate> = None;
         // Position offsets by disturbance stamp (ns); older than the last answer are dropped.
@@ -322,18 +330,11 @@ impl Io {
         let mut steps: u64 = 0;
         let mut last_step: Option<Instant> = None;
         while !self.stop.is_set() {
-            self.serve_set_strategy();
-            self.drain_disturbances(|stamp, offset| {
+            self.drain_disturbances(Some(&waiter), |stamp, offset| {
                 offsets_m.insert(stamp.as_nanos(), offset);
             });
-            // While a state waits for its disturbance, only peek at the states: blocking here
-            // would hold the answer back by a whole poll period every step.
-            let state_wait = if pending.is_some() {
-                Duration::from_micros(20)
-            } else {
-                LOCKSTEP_POLL
-            };
-            match rosnode::receive(&self.states, state_wait) {
+            let mut took_a_state = true;
+            match waiter.take(&self.states) {
                 Ok(Some(state)) => {
                     self.mark_ready();
                     let stamp = state.header.stamp;
@@ -355,7 +356,7 @@ impl Io {
                         _ => pending = Some(state),
                     }
                 }
-                Ok(None) => {}
+                Ok(None) => took_a_state = false,
                 Err(e) => self
                     .control
                     .reject(format!("state sample failed to decode: {e:?}")),
@@ -365,44 +366,82 @@ impl Io {
                 let newest_disturbance = offsets_m.last_key_value().map(|(&t, _)| t);
                 if self.run.wait_for_disturbance && newest_disturbance.is_none_or(|t| t < stamp_ns)
                 {
+                    // Both subscriptions are armed now: the disturbance wakes the wait below.
                     pending = Some(state);
-                    self.log_pending();
-                    continue;
+                } else {
+                    self.answer_lockstep(
+                        &state,
+                        &mut offsets_m,
+                        &mut answered,
+                        steps,
+                        status_every,
+                        &mut last_step,
+                    );
+                    steps += 1;
                 }
-                // The disturbance stamped t_k, or the newest before it.
-                let offset_m = offsets_m
-                    .range(..=stamp_ns)
-                    .next_back()
-                    .map(|(_, &offset)| offset)
-                    .unwrap_or(0.0);
-                let output = self
-                    .control
-                    .step(&to_state(&state), offset_m, self.period_s, None);
-                let command = self.publish_command(state.header.stamp, output);
-                answered = Some(command);
-                let now = Instant::now();
-                let loop_period_s = last_step.map_or(0.0, |t| (now - t).as_secs_f64());
-                last_step = Some(now);
-                if steps.is_multiple_of(status_every) {
-                    self.publish_status(state.header.stamp, loop_period_s);
-                }
-                steps += 1;
-                // Keep the offset in force at t_k: the next state may come before a new one.
-                let keep_from = offsets_m
-                    .range(..=stamp_ns)
-                    .next_back()
-                    .map_or(stamp_ns, |(&t, _)| t);
-                offsets_m = offsets_m.split_off(&keep_from);
             }
+            // Services after the answer: the plant waits for the command, not for them.
+            self.serve_set_strategy();
             self.log_pending();
+            if !took_a_state {
+                // Woken by a state or a disturbance; the timeout keeps services and
+                // parameter sets served while the plant is quiet.
+                waiter.park_until(Instant::now() + LOCKSTEP_WAIT_LIMIT);
+            }
         }
     }
 
-    /// Takes every disturbance sample received; `keep` gets each finite one.
-    fn drain_disturbances(&mut self, mut keep: impl FnMut(Time, f64)) {
+    /// Steps the controller on `state` (lockstep) with the position offset in force at its
+    /// stamp, publishes the command and, every `status_every` steps, the status.
+    fn answer_lockstep(
+        &mut self,
+        state: &StateEstimate,
+        offsets_m: &mut BTreeMap<i64, f64>,
+        answered: &mut Option<VoltageCommand>,
+        steps: u64,
+        status_every: u64,
+        last_step: &mut Option<Instant>,
+    ) {
+        let stamp_ns = state.header.stamp.as_nanos();
+        // The disturbance stamped t_k, or the newest before it.
+        let offset_m = offsets_m
+            .range(..=stamp_ns)
+            .next_back()
+            .map(|(_, &offset)| offset)
+            .unwrap_or(0.0);
+        let output = self
+            .control
+            .step(&to_state(state), offset_m, self.period_s, None);
+        // The command first: it is what the plant waits for.
+        *answered = Some(self.publish_command(state.header.stamp, output));
+        let now = Instant::now();
+        let loop_period_s = last_step.map_or(0.0, |t| (now - t).as_secs_f64());
+        *last_step = Some(now);
+        if steps.is_multiple_of(status_every) {
+            self.publish_status(state.header.stamp, loop_period_s);
+        }
+        // Keep the offset in force at t_k: the next state may come before a new one.
+        let keep_from = offsets_m
+            .range(..=stamp_ns)
+            .next_back()
+            .map_or(stamp_ns, |(&t, _)| t);
+        *offsets_m = offsets_m.split_off(&keep_from);
+    }
+
+    /// Takes every disturbance sample received; `keep` gets each finite one. With a `waiter`,
+    /// the subscription is left armed to wake it.
+    fn drain_disturbances(
+        &mut self,
+        waiter: Option<&rosnode::Waiter>,
+        mut keep: impl FnMut(Time, f64),
+    ) {
         loop {
-            match self.disturbances.take() {
-                Ok(Some((disturbance, _info))) => {
+            let taken = match waiter {
+                Some(waiter) => waiter.take(&self.disturbances),
+                None => rosnode::try_take(&self.disturbances),
+            };
+            match taken {
+                Ok(Some(disturbance)) => {
                     if disturbance.position_offset.is_finite() {
                         keep(disturbance.header.stamp, disturbance.position_offset);
                     } else {
@@ -420,60 +459,99 @@ impl Io {
         }
     }
 
-    /// Realtime: a fixed-rate loop at the control period on the newest state.
+    /// Realtime: each new state stamp is answered with one command as soon as it arrives. A
+    /// timer is left only as the watchdog: once the newest state is older than
+    /// `run.stale_state_periods` periods, zero is commanded every period (stamped with that
+    /// state's stamp) and the status says why, until a fresh state comes. Before the first
+    /// state nothing is commanded (there is nobody to answer; the plant holds its initial
+    /// state until its first answer), the status still says why.
     fn realtime(&mut self) {
         let period = Duration::from_secs_f64(self.period_s);
         let status_period = Duration::from_secs_f64(self.run.status_period_s);
+        let stale_after = period * self.run.stale_state_periods;
+        let waiter = rosnode::Waiter::new();
         let mut newest: Option<(StateEstimate, Instant)> = None;
         let mut offset_m = 0.0;
-        let mut next_tick = Instant::now() + period;
-        let mut last_tick: Option<Instant> = None;
-        let mut next_status = Instant::now();
+        let mut last_step: Option<Instant> = None;
+        let started = Instant::now();
+        let mut next_status = started;
+        let mut next_housekeeping = started;
+        let mut next_watchdog = started;
         while !self.stop.is_set() {
-            let now = Instant::now();
-            if next_tick > now {
-                std::thread::sleep(next_tick - now);
-            }
-            let tick = Instant::now();
-            // A long stall (debugger, overload) restarts the grid instead of bursting to catch up.
-            next_tick = if tick > next_tick + period {
-                tick + period
-            } else {
-                next_tick + period
-            };
-            let loop_period_s = last_tick.map_or(0.0, |t| (tick - t).as_secs_f64());
-            last_tick = Some(tick);
-
-            self.serve_set_strategy();
-            self.drain_disturbances(|_, offset| offset_m = offset);
-            loop {
-                match self.states.take() {
-                    Ok(Some((state, _info))) => newest = Some((state, Instant::now())),
-                    Ok(None) => break,
-                    Err(e) => self
-                        .control
-                        .reject(format!("state sample failed to decode: {e:?}")),
+            match waiter.take(&self.states) {
+                Ok(Some(state)) => {
+                    let received = Instant::now();
+                    self.mark_ready();
+                    let repeated = newest
+                        .as_ref()
+                        .is_some_and(|(m, _)| m.header.stamp == state.header.stamp);
+                    if !repeated {
+                        self.drain_disturbances(None, |_, offset| offset_m = offset);
+                        let output =
+                            self.control
+                                .step(&to_state(&state), offset_m, self.period_s, None);
+                        self.publish_command(state.header.stamp, output);
+                        let loop_period_s = last_step.map_or(0.0, |t| (received - t).as_secs_f64());
+                        last_step = Some(received);
+                        if received >= next_status {
+                            self.publish_status(wall_clock_stamp(), loop_period_s);
+                            next_status = received + status_period;
+                        }
+                        self.log_pending();
+                    }
+                    newest = Some((state, received));
+                    next_watchdog = received + stale_after;
+                    // Every state that is there is answered before waiting again.
+                    continue;
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    self.control
+                        .reject(format!("state sample failed to decode: {e:?}"));
+                    self.log_pending();
+                    continue;
                 }
             }
-            if newest.is_some() {
-                self.mark_ready();
+            let now = Instant::now();
+            if now >= next_housekeeping {
+                self.serve_set_strategy();
+                next_housekeeping = now + HOUSEKEEPING_PERIOD;
             }
-            let age = newest
-                .as_ref()
-                .map(|(_, received)| tick.saturating_duration_since(*received));
-            let hold =
-                stale_reason(age, self.run.stale_state_periods, self.period_s).map(Hold::Stale);
-            let (state, stamp) = match &newest {
-                Some((message, _)) => (to_state(message), message.header.stamp),
-                None => (State::UPRIGHT, Time::default()),
-            };
-            let output = self.control.step(&state, offset_m, self.period_s, hold);
-            self.publish_command(stamp, output);
-            if tick >= next_status {
-                self.publish_status(wall_clock_stamp(), loop_period_s);
-                next_status = tick + status_period;
+            if now >= next_watchdog {
+                let age = newest
+                    .as_ref()
+                    .map(|(_, received)| now.saturating_duration_since(*received));
+                match stale_reason(age, self.run.stale_state_periods, self.period_s) {
+                    Some(reason) => {
+                        self.drain_disturbances(None, |_, offset| offset_m = offset);
+                        let state = newest
+                            .as_ref()
+                            .map_or(State::UPRIGHT, |(message, _)| to_state(message));
+                        let output = self.control.step(
+                            &state,
+                            offset_m,
+                            self.period_s,
+                            Some(Hold::Stale(reason)),
+                        );
+                        if let Some((message, _)) = &newest {
+                            self.publish_command(message.header.stamp, output);
+                        }
+                        if now >= next_status {
+                            self.publish_status(wall_clock_stamp(), 0.0);
+                            next_status = now + status_period;
+                        }
+                        self.log_pending();
+                        next_watchdog = if newest.is_some() {
+                            now + period
+                        } else {
+                            next_status
+                        };
+                    }
+                    // Woken a hair before the limit: look again just after it.
+                    None => next_watchdog = now + WATCHDOG_RECHECK,
+                }
             }
-            self.log_pending();
+            waiter.park_until(next_watchdog.min(next_housekeeping));
         }
         // The motors must not keep the last voltage once nobody updates it.
         let stamp = newest.map(|(m, _)| m.header.stamp).unwrap_or_default();

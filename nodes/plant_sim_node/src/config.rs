@@ -121,13 +121,14 @@ TOPICS (relative names, remappable with --ros-args -r from:=to)
              disturbance     balancebot_msgs/msg/AppliedDisturbance reliable, keep-last 10
 
 TIME MODES
-  lockstep  per period k: publish clock=t_k, state/imu/joint_states stamped t_k; wait for the
+  lockstep  per period k: publish state, clock=t_k, imu, joint_states stamped t_k; wait for the
             voltage_command stamped t_k (and the disturbance stamped t_k when
             run.wait_for_disturbance), re-sending clock and state every 100 ms while waiting;
             hold them over [t_k, t_k+period) and integrate. Reproduces `balancebot sim`.
-  realtime  fixed-rate wall-clock loop; applies the newest command unless it is older than
-            run.command_timeout_s (then 0 V). Stamps are the system time at the start plus the
-            plant's time.
+  realtime  holds the initial state (published every period, not integrated) until the first
+            command, then a fixed-rate wall-clock loop from there; applies the newest command
+            unless it is older than run.command_timeout_s (then 0 V). Stamps are the system
+            time at the first command plus the plant's time.
   Prints `balancebot-ready <node>` on stdout when the first command arrives, and one summary
   line at the end. SIGINT/SIGTERM stop the loop (the CSV is still written), exit 0.
 

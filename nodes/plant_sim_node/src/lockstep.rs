@@ -5,7 +5,7 @@
 //! and closing a period exactly as `run_closed_loop` does. [`run`] moves it over DDS.
 
 use crate::config::RunConfig;
-use crate::shell::{Shell, disturbance_is_finite};
+use crate::shell::{MAX_SAMPLES_PER_DRAIN, Shell, disturbance_is_finite};
 use crate::{Outcome, StopFlag};
 use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
@@ -13,8 +13,8 @@ use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
 use disturbance::Injected;
 use plant_sim::simulator::{Simulator, StepReport};
 use plant_sim::{PlantInput, State};
-use rosnode::LogLevel;
 use rosnode::topics::{DISTURBANCE, LOCKSTEP_RESEND, VOLTAGE_COMMAND};
+use rosnode::{LogLevel, Waiter};
 use std::time::{Duration, Instant};
 
 /// What became of an offered command or disturbance.
@@ -215,10 +215,6 @@ fn injected(disturbance: &AppliedDisturbance) -> Injected {
     }
 }
 
-/// How long the wait loop sleeps between polls: short, because each period's round trip is a
-/// few hundred microseconds and the wait is most of a lockstep period.
-const POLL_SLEEP: Duration = Duration::from_micros(20);
-
 /// Runs the lockstep loop over `shell` until the last row, a stop request or a timeout.
 pub fn run(
     shell: &mut Shell,
@@ -243,6 +239,8 @@ pub fn run(
     // the discovery time before it.
     let mut connected_at = None;
     let mut error = None;
+    // Parks the loop until a command or disturbance arrives: the answer is taken as it comes.
+    let waiter = Waiter::new();
     shell.log(
         LogLevel::Info,
         &format!(
@@ -266,13 +264,17 @@ pub fn run(
             if stop.is_set() {
                 break 'periods;
             }
-            for command in shell.take_commands() {
+            let commands = shell.take_commands(Some(&waiter));
+            let drained = commands.len() < MAX_SAMPLES_PER_DRAIN;
+            for command in commands {
                 if book.offer_command(command) == Offer::Accepted && book.period_index() == 0 {
                     connected_at = Some(Instant::now());
                     shell.announce_ready();
                 }
             }
-            for disturbance in shell.take_disturbances() {
+            let disturbances = shell.take_disturbances(Some(&waiter));
+            let drained = drained && disturbances.len() < MAX_SAMPLES_PER_DRAIN;
+            for disturbance in disturbances {
                 match book.offer_disturbance(disturbance) {
                     Offer::NonFinite => shell.log(
                         LogLevel::Warn,
@@ -318,7 +320,10 @@ pub fn run(
                 shell.publish_clock_and_state(&state, stamp);
                 last_sent = now;
             }
-            std::thread::sleep(POLL_SLEEP);
+            if drained {
+                // Both subscriptions are armed: an arrival unparks at once.
+                waiter.park_until((last_sent + LOCKSTEP_RESEND).min(wait_started + wait_limit));
+            }
         }
         let Some(closed) = book.close_period(simulator) else {
             break;

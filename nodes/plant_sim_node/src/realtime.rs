@@ -1,11 +1,14 @@
 //! Realtime mode: a fixed-rate wall-clock loop that integrates the plant under the newest
 //! command, with a watchdog that zeroes a command (or disturbance) once it is too old.
 //!
-//! Each cycle `k` (deadline `start + k·period`): publish `state`, `imu`, `joint_states` for the
-//! state at the plant's time; take the newest command and disturbance; integrate the elapsed
-//! periods under them. Stamps are the system time at the start plus the plant's time, so they
-//! are ROS (wall-clock) times that advance exactly with the plant. Missed deadlines are counted
-//! and integrated in the next cycle, so the plant keeps pace with the wall clock.
+//! Until the first voltage command arrives the plant holds its initial state (published every
+//! period, not integrated), so that a tilted start does not fall during discovery; its time 0
+//! is that first command. Then each cycle `k` (deadline `start + k·period`): publish `state`,
+//! `imu`, `joint_states` for the state at the plant's time; take the newest command and
+//! disturbance; integrate the elapsed periods under them. Stamps are the system time at the
+//! first command plus the plant's time, so they are ROS (wall-clock) times that advance exactly
+//! with the plant. Missed deadlines are counted and integrated in the next cycle, so the plant
+//! keeps pace with the wall clock.
 
 use crate::config::RunConfig;
 use crate::shell::{Shell, disturbance_is_finite};
@@ -130,19 +133,29 @@ pub fn run(
     let period = Duration::from_secs_f64(run_config.control_period_s);
     let timeout = Duration::from_secs_f64(run_config.command_timeout_s);
     let start_plant_s = simulator.time_s();
-    // The plant's time 0 is this system time; stamps advance with the plant from here.
-    let start_epoch_s = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0);
-    let started = Instant::now();
-    let mut cadence = Cadence::new(started, period);
     let mut commands: Watchdog<VoltageCommand> = Watchdog::new(timeout);
     let mut disturbances: Watchdog<AppliedDisturbance> = Watchdog::new(timeout);
     let mut held_input = PlantInput::default();
     let mut trajectory = Trajectory::default();
-    let mut command_seen = false;
     let mut commands_expired = false;
+    let hold_started = Instant::now();
+    let Some(first_command) = hold_initial_state(shell, simulator, period, stop) else {
+        return Outcome {
+            trajectory,
+            summary: format!(
+                "plant_sim realtime: never connected (initial state held {:.3} s, no voltage command arrived)",
+                hold_started.elapsed().as_secs_f64()
+            ),
+            error: None,
+        };
+    };
+    // The plant's time 0 is now, at its first command; stamps advance with the plant from
+    // this system time (later than every stamp of the hold).
+    let start_epoch_s = epoch_s();
+    let started = Instant::now();
+    let held_s = (started - hold_started).as_secs_f64();
+    commands.receive(first_command, started);
+    let mut cadence = Cadence::new(started, period);
     shell.log(
         LogLevel::Info,
         &format!(
@@ -166,14 +179,10 @@ pub fn run(
         shell.publish_step(simulator, &state, &held_input, stamp);
 
         let now = Instant::now();
-        for command in shell.take_commands() {
-            if !command_seen {
-                command_seen = true;
-                shell.announce_ready();
-            }
+        for command in shell.take_commands(None) {
             commands.receive(command, now);
         }
-        for disturbance in shell.take_disturbances() {
+        for disturbance in shell.take_disturbances(None) {
             if disturbance_is_finite(&disturbance) {
                 disturbances.receive(disturbance, now);
             } else {
@@ -260,7 +269,7 @@ pub fn run(
     let wall_s = started.elapsed().as_secs_f64();
     let sim_s = simulator.time_s() - start_plant_s;
     let summary = format!(
-        "plant_sim realtime: {} cycles ({sim_s:.3} s plant time) in {wall_s:.3} s wall, real-time factor {:.3}, {} missed deadlines",
+        "plant_sim realtime: {} cycles ({sim_s:.3} s plant time) in {wall_s:.3} s wall, real-time factor {:.3}, {} missed deadlines; initial state held {held_s:.3} s until the first command",
         cadence.cycle(),
         sim_s / wall_s.max(1e-9),
         cadence.missed()
@@ -270,6 +279,42 @@ pub fn run(
         summary,
         error: None,
     }
+}
+
+fn epoch_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// Publishes the initial state every period, with the wall clock's stamps and without
+/// integrating, until the first voltage command arrives (returned; the ready line is printed
+/// then), or `None` on a stop request. Without the hold a tilted start would fall during
+/// discovery, before any controller could answer.
+fn hold_initial_state(
+    shell: &mut Shell,
+    simulator: &Simulator,
+    period: Duration,
+    stop: &StopFlag,
+) -> Option<VoltageCommand> {
+    let state = simulator.state();
+    let mut cadence = Cadence::new(Instant::now(), period);
+    while !stop.is_set() {
+        let stamp = Time::from_secs_f64(epoch_s()).unwrap_or_default();
+        shell.publish_step(simulator, &state, &PlantInput::default(), stamp);
+        if let Some(command) = shell.take_commands(None).pop() {
+            shell.announce_ready();
+            return Some(command);
+        }
+        cadence.advance(Instant::now());
+        let deadline = cadence.deadline();
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::sleep(deadline - now);
+        }
+    }
+    None
 }
 
 #[cfg(test)]

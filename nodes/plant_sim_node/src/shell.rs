@@ -10,13 +10,14 @@ use plant_sim::{PlantInput, State};
 use rosnode::topics::{
     CLOCK, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
-use rosnode::{LogLevel, NodeError, Publisher, RosNode, Subscription, qos};
+use rosnode::{LogLevel, NodeError, Publisher, RosNode, Subscription, Waiter, qos};
 use serde::de::DeserializeOwned;
 use std::io::Write as _;
 
 /// At most this many samples are taken from one subscription per drain, so a flood of
-/// undecodable samples cannot starve the loop.
-const MAX_SAMPLES_PER_DRAIN: usize = 256;
+/// undecodable samples cannot starve the loop. A drain that stops there has not armed its
+/// subscription: take again before parking.
+pub const MAX_SAMPLES_PER_DRAIN: usize = 256;
 
 /// The plant constants the published messages need.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,7 +90,7 @@ impl Shell {
         );
     }
 
-    /// Publishes `clock` (lockstep), then `state`, `imu` and `joint_states` for `state` at
+    /// Publishes `state`, then `clock` (lockstep), `imu` and `joint_states` for `state` at
     /// `stamp`; `held_input` is the input the plant is under (for the accelerometer's `ẍ`).
     pub fn publish_step(
         &mut self,
@@ -99,6 +100,17 @@ impl Shell {
         stamp: Time,
     ) {
         self.publish_clock_and_state(state, stamp);
+        self.publish_sensors(simulator, state, held_input, stamp);
+    }
+
+    /// `imu` and `joint_states` for `state` at `stamp` (see [`Shell::publish_step`]).
+    pub fn publish_sensors(
+        &mut self,
+        simulator: &Simulator,
+        state: &State,
+        held_input: &PlantInput,
+        stamp: Time,
+    ) {
         let accel = outputs::axle_acceleration_m_s2(simulator, state, held_input);
         let imu = outputs::imu(state, accel, self.constants.gravity_m_s2, stamp);
         let imu_result = self.imu.publish(imu).map_err(|e| format!("{e:?}"));
@@ -111,21 +123,22 @@ impl Shell {
         self.check_publish(JOINT_STATES, joints_result);
     }
 
-    /// `clock` (when this node publishes it) strictly before `state`, as the lockstep contract
-    /// says: a disturbance node answering the tick and a controller answering the state then
-    /// see the same `t_k`.
+    /// `state` first, then `clock` (when this node publishes it): the controller's answer to
+    /// the state is the longer way back (it steps a control law), so it starts first. The
+    /// order changes no data, because every answer is matched by its stamp (see the lockstep
+    /// contract in `rosnode::topics`).
     pub fn publish_clock_and_state(&mut self, state: &State, stamp: Time) {
+        let result = self
+            .state
+            .publish(outputs::state_estimate(state, stamp))
+            .map_err(|e| format!("{e:?}"));
+        self.check_publish(STATE, result);
         if let Some(clock) = &self.clock {
             let result = clock
                 .publish(Clock { clock: stamp })
                 .map_err(|e| format!("{e:?}"));
             self.check_publish(CLOCK, result);
         }
-        let result = self
-            .state
-            .publish(outputs::state_estimate(state, stamp))
-            .map_err(|e| format!("{e:?}"));
-        self.check_publish(STATE, result);
     }
 
     fn check_publish(&mut self, topic: &str, result: Result<(), String>) {
@@ -146,13 +159,15 @@ impl Shell {
     }
 
     /// Every voltage command waiting now, oldest first; undecodable ones are logged and dropped.
-    pub fn take_commands(&self) -> Vec<VoltageCommand> {
-        drain(&self.commands, VOLTAGE_COMMAND, &self.node)
+    /// With a `waiter`, the subscription is left armed to wake it (unless the drain stopped at
+    /// [`MAX_SAMPLES_PER_DRAIN`]).
+    pub fn take_commands(&self, waiter: Option<&Waiter>) -> Vec<VoltageCommand> {
+        drain(&self.commands, VOLTAGE_COMMAND, &self.node, waiter)
     }
 
-    /// Every disturbance waiting now, oldest first; undecodable ones are logged and dropped.
-    pub fn take_disturbances(&self) -> Vec<AppliedDisturbance> {
-        drain(&self.disturbances, DISTURBANCE, &self.node)
+    /// Every disturbance waiting now, as [`Shell::take_commands`].
+    pub fn take_disturbances(&self, waiter: Option<&Waiter>) -> Vec<AppliedDisturbance> {
+        drain(&self.disturbances, DISTURBANCE, &self.node, waiter)
     }
 }
 
@@ -160,11 +175,16 @@ fn drain<M: DeserializeOwned + 'static>(
     subscription: &Subscription<M>,
     topic: &str,
     node: &RosNode,
+    waiter: Option<&Waiter>,
 ) -> Vec<M> {
     let mut samples = Vec::new();
     for _ in 0..MAX_SAMPLES_PER_DRAIN {
-        match subscription.take() {
-            Ok(Some((message, _info))) => samples.push(message),
+        let taken = match waiter {
+            Some(waiter) => waiter.take(subscription),
+            None => rosnode::try_take(subscription),
+        };
+        match taken {
+            Ok(Some(message)) => samples.push(message),
             Ok(None) => break,
             Err(error) => node.log(
                 LogLevel::Warn,

@@ -15,6 +15,7 @@ mod node;
 pub mod qos;
 pub mod signals;
 pub mod topics;
+mod wait;
 
 pub use args::{ArgsError, ParamOverride, Remap, RosArgs};
 pub use discovery::{DdsConfig, DiscoveryRange, EnvError};
@@ -24,24 +25,4 @@ pub use ros2_client::log::LogLevel;
 pub use ros2_client::{Client, Publisher, Server, Subscription};
 pub use signals::{StopFlag, stop_flag};
 
-use std::time::{Duration, Instant};
-
-/// Waits up to `timeout` for the next sample of `subscription`, polling (ros2-client's own
-/// waits have no timeout). A sample that does not decode is returned as the error it is.
-pub fn receive<M: serde::de::DeserializeOwned + 'static>(
-    subscription: &Subscription<M>,
-    timeout: Duration,
-) -> Result<Option<M>, ros2_client::ReadError> {
-    let deadline = Instant::now() + timeout;
-    loop {
-        if let Some((message, _info)) = subscription.take()? {
-            return Ok(Some(message));
-        }
-        let now = Instant::now();
-        if now >= deadline {
-            return Ok(None);
-        }
-        // 200 µs keeps a 1 kHz loop's added latency small without spinning a core.
-        std::thread::sleep((deadline - now).min(Duration::from_micros(200)));
-    }
-}
+pub use wait::{Waiter, receive, try_take};

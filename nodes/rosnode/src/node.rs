@@ -162,6 +162,19 @@ impl RosNode {
     /// Creates the node with its own participant (see [`DdsConfig::create_context`]), `/rosout`
     /// logging and ros2-client's parameter services; prints `--ros-args` warnings to `/rosout`.
     pub fn new(setup: NodeSetup, ros_args: &RosArgs) -> Result<RosNode, NodeError> {
+        RosNode::with_node_options(setup, ros_args, |options, _, _| Ok(options))
+    }
+
+    /// As [`RosNode::new`], with `options` completing ros2-client's `NodeOptions` before the
+    /// node exists, given the merged parameters and the node's name: e.g. declared parameters
+    /// with a validator and a set action, so that this one node also serves the parameter
+    /// services (a second ros2-client node of the same name would show twice in
+    /// `ros2 node list`). The options come in with `/rosout` enabled.
+    pub fn with_node_options(
+        setup: NodeSetup,
+        ros_args: &RosArgs,
+        options: impl FnOnce(NodeOptions, &ParameterSet, &str) -> Result<NodeOptions, NodeError>,
+    ) -> Result<RosNode, NodeError> {
         let name = ros_args.node_name.clone().unwrap_or(setup.name);
         let namespace = crate::args::normalize_namespace(
             ros_args.namespace.as_deref().unwrap_or(&setup.namespace),
@@ -175,8 +188,9 @@ impl RosNode {
             .map_err(dds("creating the participant"))?;
         let node_name = NodeName::new(&namespace, &name)
             .map_err(|e| NodeError::Name(NameError(format!("node name: {e:?}"))))?;
+        let options = options(NodeOptions::new().enable_rosout(true), &parameters, &name)?;
         let node = context
-            .new_node(node_name, NodeOptions::new().enable_rosout(true))
+            .new_node(node_name, options)
             .map_err(dds("creating the node"))?;
         let node = RosNode {
             node,

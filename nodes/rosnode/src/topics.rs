@@ -15,7 +15,9 @@
 //! # Lockstep (sim time)
 //! One control period per command, so a run is as fast as the loop can go and two runs give
 //! identical data:
-//! 1. plant_sim publishes `clock` = `t_k`, then `state` (stamp `t_k`), `imu`, `joint_states`;
+//! 1. plant_sim publishes `state` (stamp `t_k`), then `clock` = `t_k`, `imu`, `joint_states`
+//!    (`state` first: the controller's answer is the longer way back. The order of the samples
+//!    changes no data: every answer below is matched by its stamp);
 //! 2. the controller answers each new `state` stamp with one `voltage_command` carrying the same
 //!    stamp (a repeated stamp gets the cached answer, so a re-sent state never advances the
 //!    controller's internal state twice);
@@ -28,6 +30,15 @@
 //!
 //! This is the in-process runner's loop (`balancebot::runner`) spread over processes, so a
 //! lockstep run over DDS reproduces `balancebot sim` exactly.
+//!
+//! # Realtime (wall clock)
+//! 1. plant_sim holds its initial state (published every period with wall-clock stamps, not
+//!    integrated) until the first `voltage_command` arrives, then integrates at its fixed rate
+//!    under the newest command, publishing `state`, `imu`, `joint_states` each period;
+//! 2. the controller answers each `state` sample with one `voltage_command` carrying its stamp
+//!    as soon as it arrives (the plant's stamps are unique: one command per state). It commands nothing before its first state; once the
+//!    newest state is older than `run.stale_state_periods` periods it commands zero every
+//!    period (stamped with that newest state's stamp) and says why in `controller/status`.
 
 use serde::Deserialize;
 use std::time::Duration;

@@ -6,7 +6,11 @@
 //!    event-driven echo: it blocks in ros2-client's `async_take`, no polling), `StateEstimate`
 //!    both ways with `qos::reliable()` — the message and QoS of the `state`/`voltage_command`
 //!    loop. Round trip = pong arrival − ping send, both taken by this process.
-//! 2. **raw-polled**: the same against `rosnode_echo` (it waits in `rosnode::receive`).
+//! 2. **waits**: the same against echoes that wait the ways a node can (`echo --via …`):
+//!    `receive` (`rosnode::receive`, the parked wait the nodes use), `channel` (a receiver
+//!    thread blocked in `async_take` forwarding into a `std::sync::mpsc` channel, the caller in
+//!    `recv_timeout`) and `sleep-poll` (take, else sleep 200 µs: the wait `rosnode::receive` had
+//!    before), each with the echo's CPU while measured.
 //! 3. **loop**: this process plays plant_sim in realtime: it publishes `state` every period
 //!    (stamps unique, wall-clock based, like the plant's) and records when the real
 //!    `controller` node (realtime mode) answers each stamp on `voltage_command`. Latency =
@@ -18,8 +22,11 @@
 //!    time: CPU (utime+stime from /proc/<pid>/stat) and peak RSS (VmHWM) of each, and the
 //!    plant's missed deadlines from its summary line.
 //! 5. **lockstep** (unless `--no-lockstep`): `balancebot run --time lockstep` on the 10 s
-//!    paper scenario at 1 kHz and at 200 Hz; periods/s and real-time factor from the plant's
-//!    summary line, against the raw round trip of step 1.
+//!    paper scenario at 1 kHz and at 200 Hz, with `--no-record` (the loop alone) and with the
+//!    recorder (the default of `balancebot run`); periods/s and real-time factor from the
+//!    plant's summary line, against the raw round trip of step 1.
+//!
+//! The JSON ends with **goals**: the three checks computed from the rows above.
 //!
 //! Run it on a domain of its own with discovery on loopback:
 //! `ROS_DOMAIN_ID=77 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST target/release/rosnode_loop_bench run`
@@ -42,10 +49,26 @@ struct Options {
     mode: Mode,
 }
 
+/// How an echo waits for the next ping.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Via {
+    /// `block_on(async_take())`: no timeout, the reference.
+    AsyncTake,
+    /// `rosnode::receive` with a timeout (the thread parks until RustDDS wakes it).
+    Receive,
+    /// A receiver thread in `async_take` → `std::sync::mpsc` → `recv_timeout`.
+    Channel,
+    /// `take`, else sleep 200 µs (rosnode::receive before it parked).
+    SleepPoll,
+}
+
 #[derive(Subcommand)]
 enum Mode {
-    /// Event-driven echo: `bench_ping` back on `bench_pong` (StateEstimate, reliable).
-    Echo,
+    /// Echo: `bench_ping` back on `bench_pong` (StateEstimate, reliable).
+    Echo {
+        #[arg(long, value_enum, default_value = "async-take")]
+        via: Via,
+    },
     /// The benchmark (see the module docs).
     Run {
         /// Measured seconds of the raw ping-pong, of the loop and of the node pair.
@@ -54,12 +77,19 @@ enum Mode {
         /// Control period, s.
         #[arg(long, default_value_t = 0.001)]
         period_s: f64,
-        /// Folder of plant_sim, controller, rosnode_echo, balancebot (default: this binary's).
+        /// Folder of plant_sim, controller, balancebot (default: this binary's).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
         /// Skip the lockstep runs.
         #[arg(long)]
         no_lockstep: bool,
+        /// Only these parts (comma-separated): raw, waits, loop, nodes, lockstep.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "raw,waits,loop,nodes,lockstep"
+        )]
+        parts: Vec<String>,
         /// Where `balancebot run` puts its run folders.
         #[arg(long, default_value = "/tmp/rosnode_loop_bench")]
         run_dir: PathBuf,
@@ -69,12 +99,13 @@ enum Mode {
 fn main() -> ExitCode {
     let options = Options::parse();
     let result = match options.mode {
-        Mode::Echo => echo(),
+        Mode::Echo { via } => echo(via),
         Mode::Run {
             seconds,
             period_s,
             bin_dir,
             no_lockstep,
+            parts,
             run_dir,
         } => {
             let bin_dir = bin_dir.unwrap_or_else(|| {
@@ -84,7 +115,11 @@ fn main() -> ExitCode {
                     .unwrap()
                     .to_path_buf()
             });
-            run(seconds, period_s, &bin_dir, !no_lockstep, &run_dir)
+            let parts: Vec<String> = parts
+                .into_iter()
+                .filter(|part| !(no_lockstep && part == "lockstep"))
+                .collect();
+            run(seconds, period_s, &bin_dir, &parts, &run_dir)
         }
     };
     match result {
@@ -101,7 +136,7 @@ fn node(name: &str) -> Result<RosNode, String> {
     RosNode::new(setup, &RosArgs::default()).map_err(|e| e.to_string())
 }
 
-fn echo() -> Result<(), String> {
+fn echo(via: Via) -> Result<(), String> {
     let mut node = node("bench_echo")?;
     let subscription = node
         .subscription::<StateEstimate>("bench_ping", qos::reliable())
@@ -109,13 +144,54 @@ fn echo() -> Result<(), String> {
     let publisher = node
         .publisher::<StateEstimate>("bench_pong", qos::reliable())
         .map_err(|e| e.to_string())?;
-    loop {
-        match futures::executor::block_on(subscription.async_take()) {
-            Ok((message, _)) => {
-                let _ = publisher.publish(message);
+    // What the nodes' waits have: a timeout to get back to other work.
+    let timeout = Duration::from_millis(100);
+    let publish = |message: StateEstimate| {
+        let _ = publisher.publish(message);
+    };
+    match via {
+        Via::AsyncTake => loop {
+            match futures::executor::block_on(subscription.async_take()) {
+                Ok((message, _)) => publish(message),
+                Err(e) => eprintln!("echo: {e:?}"),
             }
-            Err(e) => eprintln!("echo: {e:?}"),
+        },
+        Via::Receive => loop {
+            match rosnode::receive(&subscription, timeout) {
+                Ok(Some(message)) => publish(message),
+                Ok(None) => {}
+                Err(e) => eprintln!("echo: {e:?}"),
+            }
+        },
+        Via::Channel => {
+            let (send, receive) = mpsc::channel();
+            std::thread::spawn(move || {
+                loop {
+                    match futures::executor::block_on(subscription.async_take()) {
+                        Ok((message, _)) => {
+                            if send.send(message).is_err() {
+                                return;
+                            }
+                        }
+                        Err(e) => eprintln!("echo: {e:?}"),
+                    }
+                }
+            });
+            loop {
+                match receive.recv_timeout(timeout) {
+                    Ok(message) => publish(message),
+                    Err(mpsc::RecvTimeoutError::Timeout) => {}
+                    Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(()),
+                }
+            }
         }
+        Via::SleepPoll => loop {
+            match subscription.take() {
+                Ok(Some((message, _))) => publish(message),
+                Ok(None) => std::thread::sleep(Duration::from_micros(200)),
+                Err(e) => eprintln!("echo: {e:?}"),
+            }
+        },
     }
 }
 
@@ -150,7 +226,7 @@ impl Drop for Reaped {
     }
 }
 
-/// Starts `binary`; its stdout is piped only when the caller reads it (`rosnode_echo` prints
+/// Starts `binary`; its stdout is piped only when the caller reads it (a node printing to an
 /// every sample: an unread pipe would fill and stall it).
 fn spawn(binary: &Path, args: &[&str], piped: bool) -> Result<Reaped, String> {
     Command::new(binary)
@@ -257,12 +333,14 @@ type StampTimes = Vec<(i64, Instant)>;
 
 /// Publishes `make(stamp, k)` every `period` for `seconds` after the first answer; returns
 /// the send instant of each stamp and every arrival.
+/// `measuring` is called once, when the measured part starts.
 fn paced<M: serde::Serialize + std::fmt::Debug>(
     publisher: &rosnode::Publisher<M>,
     arrivals: &Receiver<(i64, Instant)>,
     period: Duration,
     seconds: f64,
     make: impl Fn(i64, u64) -> M,
+    measuring: impl FnOnce(),
 ) -> Result<(StampTimes, StampTimes), String> {
     // Discovery: publish until our own stamps come back.
     let base_ns = epoch_ns();
@@ -295,6 +373,7 @@ fn paced<M: serde::Serialize + std::fmt::Debug>(
         std::thread::sleep(period);
     }
     while arrivals.try_recv().is_ok() {}
+    measuring();
     let t0 = Instant::now();
     let cycles = (seconds / period.as_secs_f64()).round() as u64;
     let mut sends = Vec::with_capacity(cycles as usize);
@@ -364,12 +443,22 @@ fn ping_pong(
         .subscription::<StateEstimate>("bench_pong", qos::reliable())
         .map_err(|e| e.to_string())?;
     let received = arrivals(subscription, |m: &StateEstimate| m.header.stamp.as_nanos());
-    let (sends, got) = paced(&publisher, &received, period, seconds, state_message)?;
-    let echo_rss_mb = round(peak_rss_mb(echo_pid), 1);
+    let mut usage = None;
+    let (sends, got) = paced(
+        &publisher,
+        &received,
+        period,
+        seconds,
+        state_message,
+        || {
+            usage = Some(Usage::start(echo_pid));
+        },
+    )?;
+    let echo_usage = usage.as_ref().map(Usage::report);
     let (trips, missed, repeats) = match_up(&sends, &got);
     drop(child);
     Ok(
-        json!({"round_trip": stats_us(trips), "unanswered": missed, "repeated": repeats, "echo_peak_rss_mb": echo_rss_mb}),
+        json!({"round_trip": stats_us(trips), "sent": sends.len(), "unanswered": missed, "repeated": repeats, "echo_usage_while_measured": echo_usage}),
     )
 }
 
@@ -377,9 +466,10 @@ fn run(
     seconds: f64,
     period_s: f64,
     bin_dir: &Path,
-    lockstep: bool,
+    parts: &[String],
     run_dir: &Path,
 ) -> Result<(), String> {
+    let want = |part: &str| parts.iter().any(|p| p == part);
     let period = Duration::from_secs_f64(period_s);
     let me = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut report = serde_json::Map::new();
@@ -390,152 +480,172 @@ fn run(
     );
 
     // 1. raw, event-driven echo
-    let mut bench = node("loop_bench")?;
-    eprintln!("raw ping-pong (event-driven echo), {seconds} s ...");
-    let raw = ping_pong(&mut bench, &me, &["echo"], period, seconds)?;
-    eprintln!("  {raw}");
-    report.insert("raw".into(), raw.clone());
-    drop(bench);
+    if want("raw") {
+        let mut bench = node("loop_bench")?;
+        eprintln!("raw ping-pong (event-driven echo), {seconds} s ...");
+        let raw = ping_pong(&mut bench, &me, &["echo"], period, seconds)?;
+        eprintln!("  {raw}");
+        report.insert("raw".into(), raw.clone());
+        drop(bench);
+    }
 
-    // 2. raw against rosnode_echo (rosnode::receive polling)
-    let mut bench = node("loop_bench_polled")?;
-    let polled_s = (seconds / 3.0).max(10.0);
-    eprintln!("raw ping-pong (rosnode_echo, polling), {polled_s} s ...");
-    let polled = ping_pong(
-        &mut bench,
-        &bin_dir.join("rosnode_echo"),
-        &[
-            "--type",
-            "state-estimate",
-            "--input",
-            "bench_ping",
-            "--output",
-            "bench_pong",
-            "--timeout",
-            "100000",
-        ],
-        period,
-        polled_s,
-    )?;
-    eprintln!("  {polled}");
-    report.insert("raw_polled".into(), polled);
-    drop(bench);
+    // 2. the same with the other ways to wait
+    if want("waits") {
+        let waits_s = (seconds / 3.0).max(10.0);
+        let mut waits = serde_json::Map::new();
+        for (name, via) in [
+            ("receive", "receive"),
+            ("channel", "channel"),
+            ("sleep_poll", "sleep-poll"),
+        ] {
+            let mut bench = node(&format!("loop_bench_{name}"))?;
+            eprintln!("raw ping-pong (echo --via {via}), {waits_s} s ...");
+            let row = ping_pong(&mut bench, &me, &["echo", "--via", via], period, waits_s)?;
+            eprintln!("  {row}");
+            waits.insert(name.into(), row);
+        }
+        report.insert("raw_waits".into(), serde_json::Value::Object(waits));
+    }
 
     // 3. state → controller (realtime) → voltage_command
-    let mut bench = node("loop_bench_plant")?;
-    eprintln!("loop: this process as the plant, the controller node realtime, {seconds} s ...");
-    let controller = spawn(
-        &bin_dir.join("controller"),
-        &[
-            "--ros-args",
-            "-p",
-            "run.time_mode:=realtime",
-            "-p",
-            &format!("control_period_s:={period_s}"),
-        ],
-        false,
-    )?;
-    let publisher = bench
-        .publisher::<StateEstimate>(rosnode::topics::STATE, qos::reliable())
-        .map_err(|e| e.to_string())?;
-    let subscription = bench
-        .subscription::<VoltageCommand>(rosnode::topics::VOLTAGE_COMMAND, qos::reliable())
-        .map_err(|e| e.to_string())?;
-    let received = arrivals(subscription, |m: &VoltageCommand| m.header.stamp.as_nanos());
-    let controller_pid = controller.0.id();
-    let usage_cell = std::cell::RefCell::new(None::<Usage>);
-    let (sends, got) = paced(&publisher, &received, period, seconds, |stamp, k| {
-        usage_cell
-            .borrow_mut()
-            .get_or_insert_with(|| Usage::start(controller_pid));
-        state_message(stamp, k)
-    })?;
-    let controller_usage = usage_cell.borrow().as_ref().map(Usage::report);
-    let (latencies, missed, repeats) = match_up(&sends, &got);
-    let stale = got.iter().filter(|(s, _)| *s == 0).count();
-    let loop_report = json!({
-        "sensor_to_command": stats_us(latencies),
-        "states_sent": sends.len(),
-        "missed_cycles": missed,
-        "commands_repeating_a_stamp": repeats,
-        "commands_without_state": stale,
-        "controller_usage_while_measured": controller_usage,
-    });
-    eprintln!("  {loop_report}");
-    report.insert("loop".into(), loop_report);
-    drop(controller);
-    drop(bench);
+    if want("loop") {
+        let mut bench = node("loop_bench_plant")?;
+        eprintln!("loop: this process as the plant, the controller node realtime, {seconds} s ...");
+        let controller = spawn(
+            &bin_dir.join("controller"),
+            &[
+                "--ros-args",
+                "-p",
+                "run.time_mode:=realtime",
+                "-p",
+                &format!("control_period_s:={period_s}"),
+            ],
+            false,
+        )?;
+        let publisher = bench
+            .publisher::<StateEstimate>(rosnode::topics::STATE, qos::reliable())
+            .map_err(|e| e.to_string())?;
+        let subscription = bench
+            .subscription::<VoltageCommand>(rosnode::topics::VOLTAGE_COMMAND, qos::reliable())
+            .map_err(|e| e.to_string())?;
+        let received = arrivals(subscription, |m: &VoltageCommand| m.header.stamp.as_nanos());
+        let controller_pid = controller.0.id();
+        let mut usage = None;
+        let (sends, got) = paced(
+            &publisher,
+            &received,
+            period,
+            seconds,
+            state_message,
+            || {
+                usage = Some(Usage::start(controller_pid));
+            },
+        )?;
+        let controller_usage = usage.as_ref().map(Usage::report);
+        let (latencies, missed, repeats) = match_up(&sends, &got);
+        let stale = got.iter().filter(|(s, _)| *s == 0).count();
+        let loop_report = json!({
+            "sensor_to_command": stats_us(latencies),
+            "states_sent": sends.len(),
+            "missed_cycles": missed,
+            "commands_repeating_a_stamp": repeats,
+            "commands_without_state": stale,
+            "controller_usage_while_measured": controller_usage,
+        });
+        eprintln!("  {loop_report}");
+        report.insert("loop".into(), loop_report);
+        drop(controller);
+        drop(bench);
+    }
 
     // 4. plant_sim + controller, realtime
-    eprintln!("nodes: plant_sim + controller realtime, {seconds} s ...");
-    let plant = spawn(
-        &bin_dir.join("plant_sim"),
-        &[
-            "--ros-args",
-            "-p",
-            "run.time_mode:=realtime",
-            "-p",
-            &format!("run.control_period_s:={period_s}"),
-            "-p",
-            "initial_state.tilt_rad:=0.05",
-        ],
-        true,
-    )?;
-    let controller = spawn(
-        &bin_dir.join("controller"),
-        &[
-            "--ros-args",
-            "-p",
-            "run.time_mode:=realtime",
-            "-p",
-            &format!("control_period_s:={period_s}"),
-        ],
-        false,
-    )?;
-    let mut plant = plant;
-    let stdout = plant.0.stdout.take().unwrap();
-    let (line_send, lines) = mpsc::channel();
-    std::thread::spawn(move || {
-        use std::io::BufRead;
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            let _ = line_send.send(line);
+    if want("nodes") {
+        eprintln!("nodes: plant_sim + controller realtime, {seconds} s ...");
+        let plant = spawn(
+            &bin_dir.join("plant_sim"),
+            &[
+                "--ros-args",
+                "-p",
+                "run.time_mode:=realtime",
+                "-p",
+                &format!("run.control_period_s:={period_s}"),
+                "-p",
+                "initial_state.tilt_rad:=0.05",
+            ],
+            true,
+        )?;
+        let controller = spawn(
+            &bin_dir.join("controller"),
+            &[
+                "--ros-args",
+                "-p",
+                "run.time_mode:=realtime",
+                "-p",
+                &format!("control_period_s:={period_s}"),
+            ],
+            false,
+        )?;
+        let mut plant = plant;
+        let stdout = plant.0.stdout.take().unwrap();
+        let (line_send, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stdout)
+                .lines()
+                .map_while(Result::ok)
+            {
+                let _ = line_send.send(line);
+            }
+        });
+        let ready_by = Instant::now() + Duration::from_secs(60);
+        loop {
+            match lines.recv_timeout(Duration::from_millis(100)) {
+                Ok(line) if line.starts_with(rosnode::topics::READY_LINE_PREFIX) => break,
+                _ if Instant::now() > ready_by => return Err("plant_sim never connected".into()),
+                _ => {}
+            }
         }
-    });
-    let ready_by = Instant::now() + Duration::from_secs(60);
-    loop {
-        match lines.recv_timeout(Duration::from_millis(100)) {
-            Ok(line) if line.starts_with(rosnode::topics::READY_LINE_PREFIX) => break,
-            _ if Instant::now() > ready_by => return Err("plant_sim never connected".into()),
-            _ => {}
-        }
+        std::thread::sleep(Duration::from_secs(1));
+        let plant_usage = Usage::start(plant.0.id());
+        let controller_usage = Usage::start(controller.0.id());
+        std::thread::sleep(Duration::from_secs_f64(seconds));
+        let usage =
+            json!({"plant_sim": plant_usage.report(), "controller": controller_usage.report()});
+        let _ = Command::new("kill")
+            .args(["-INT", &plant.0.id().to_string()])
+            .status();
+        let summary = lines
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap_or_default();
+        let nodes = json!({
+            "usage": usage,
+            "plant_missed_deadlines": summary
+                .split(" missed deadlines")
+                .next()
+                .filter(|before| before.len() < summary.len())
+                .and_then(|before| before.rsplit(' ').next())
+                .and_then(|n| n.parse::<u64>().ok()),
+            "plant_real_time_factor": number_after(&summary, "real-time factor "),
+            "plant_summary": summary,
+        });
+        eprintln!("  {nodes}");
+        report.insert("nodes".into(), nodes);
+        drop(controller);
+        drop(plant);
     }
-    std::thread::sleep(Duration::from_secs(1));
-    let plant_usage = Usage::start(plant.0.id());
-    let controller_usage = Usage::start(controller.0.id());
-    std::thread::sleep(Duration::from_secs_f64(seconds));
-    let usage = json!({"plant_sim": plant_usage.report(), "controller": controller_usage.report()});
-    let _ = Command::new("kill")
-        .args(["-INT", &plant.0.id().to_string()])
-        .status();
-    let summary = lines
-        .recv_timeout(Duration::from_secs(20))
-        .unwrap_or_default();
-    let nodes = json!({"usage": usage, "plant_summary": summary});
-    eprintln!("  {nodes}");
-    report.insert("nodes".into(), nodes);
-    drop(controller);
-    drop(plant);
 
     // 5. lockstep over DDS
-    if lockstep {
+    if want("lockstep") {
         let balancebot = bin_dir.join("balancebot");
         let mut runs = serde_json::Map::new();
-        for (name, extra) in [
-            ("1kHz", None),
-            ("200Hz", Some("controller.control_period_s:=0.005")),
+        // With the recorder (what `balancebot run` does by default) and without it (the loop
+        // alone: the recorder is a fourth process taking every sample on the same cores).
+        let at_200_hz = Some("controller.control_period_s:=0.005");
+        for (name, extra, record) in [
+            ("1kHz", None, false),
+            ("200Hz", at_200_hz, false),
+            ("1kHz_recorded", None, true),
+            ("200Hz_recorded", at_200_hz, true),
         ] {
             eprintln!("lockstep: balancebot run --time lockstep (paper scenario, {name}) ...");
             let dir = run_dir.join(format!("{}-{name}", std::process::id()));
@@ -559,6 +669,9 @@ fn run(
                 args.push("--param".into());
                 args.push(extra.into());
             }
+            if !record {
+                args.push("--no-record".into());
+            }
             let out = Command::new(&balancebot)
                 .args(&args)
                 .output()
@@ -574,11 +687,15 @@ fn run(
                 .nth(1)
                 .and_then(|r| r.split(" periods/s").next())
                 .and_then(|v| v.trim().parse::<f64>().ok());
+            let rtf = number_after(&summary, "periods/s, real-time factor ");
+            let overall_rtf = number_after(&summary, "overall real-time factor ");
             let entry = json!({
                 "ok": out.status.success(),
                 "args": args.join(" "),
                 "periods_per_s": per_s,
                 "wall_us_per_period": per_s.map(|p| round(1e6 / p, 1)),
+                "real_time_factor": rtf,
+                "overall_real_time_factor_with_discovery": overall_rtf,
                 "summary": summary,
             });
             eprintln!("  {entry}");
@@ -589,9 +706,72 @@ fn run(
         }
         report.insert("lockstep".into(), serde_json::Value::Object(runs));
     }
+    let goals = goals(&report);
+    eprintln!("goals: {goals}");
+    report.insert("goals".into(), goals);
     println!(
         "{}",
         serde_json::to_string_pretty(&serde_json::Value::Object(report)).unwrap()
     );
     Ok(())
+}
+
+/// The number that follows `label` in `text`, if any.
+fn number_after(text: &str, label: &str) -> Option<f64> {
+    let rest = text.split(label).nth(1)?;
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+        .unwrap_or(rest.len());
+    rest[..end].parse().ok()
+}
+
+/// The goals, checked on the report: (a) sensor→command p99 ≤ 1.5× the raw round
+/// trip and no missed cycle, (b) lockstep wall time per period ≤ 1.2× the raw round trip,
+/// (c) CPU ≤ 15 % of a core and peak RSS ≤ 30 MB per node. "The raw round trip" is its
+/// median; (a) is also given against the raw p99, which on a loaded machine is load noise.
+fn goals(report: &serde_json::Map<String, serde_json::Value>) -> serde_json::Value {
+    let get = |path: &[&str]| {
+        let mut value = report.get(path[0])?;
+        for key in &path[1..] {
+            value = value.get(key)?;
+        }
+        value.as_f64()
+    };
+    let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => Some(round(a / b, 2)),
+        _ => None,
+    };
+    let raw_median = get(&["raw", "round_trip", "median_us"]);
+    let raw_p99 = get(&["raw", "round_trip", "p99_us"]);
+    let loop_p99 = get(&["loop", "sensor_to_command", "p99_us"]);
+    let missed = get(&["loop", "missed_cycles"]);
+    let p99_over_raw_median = ratio(loop_p99, raw_median);
+    let latency_met = p99_over_raw_median.is_some_and(|r| r <= 1.5) && missed == Some(0.0);
+    let lockstep = |rate: &str| {
+        let per_period = get(&["lockstep", rate, "wall_us_per_period"]);
+        let over = ratio(per_period, raw_median);
+        json!({"wall_us_per_period": per_period, "over_raw_median": over, "met": over.is_some_and(|r| r <= 1.2)})
+    };
+    let node_usage = |node: &str| {
+        let cpu = get(&["nodes", "usage", node, "cpu_percent_of_a_core"]);
+        let rss = get(&["nodes", "usage", node, "peak_rss_mb"]);
+        json!({"cpu_percent_of_a_core": cpu, "peak_rss_mb": rss,
+               "met": cpu.is_some_and(|c| c <= 15.0) && rss.is_some_and(|r| r <= 30.0)})
+    };
+    json!({
+        "a_sensor_to_command": {
+            "p99_over_raw_median": p99_over_raw_median,
+            "p99_over_raw_p99": ratio(loop_p99, raw_p99),
+            "median_over_raw_median": ratio(get(&["loop", "sensor_to_command", "median_us"]), raw_median),
+            "missed_cycles": missed,
+            "met": latency_met,
+            // The same goal with the raw p99 as the reference (like against like): on a
+            // machine whose tail is scheduling stalls, this is the comparable ratio.
+            "met_against_raw_p99": ratio(loop_p99, raw_p99).is_some_and(|r| r <= 1.5)
+                && missed == Some(0.0),
+        },
+        "b_lockstep": {"1kHz": lockstep("1kHz"), "200Hz": lockstep("200Hz"),
+                       "1kHz_recorded": lockstep("1kHz_recorded"), "200Hz_recorded": lockstep("200Hz_recorded")},
+        "c_usage": {"plant_sim": node_usage("plant_sim"), "controller": node_usage("controller")},
+    })
 }

@@ -1,0 +1,139 @@
+//! Blocking waits on subscriptions that cost nothing while idle: the thread parks until
+//! RustDDS wakes it for a new sample, or until its deadline.
+//!
+//! Why this is race-free: RustDDS's reader stream (`SimpleDataReaderStream::poll_next`) tries
+//! to take a sample, and only when there is none stores the task's waker and tries once more
+//! before it reports `Pending`; the reader thread adds a sample to the cache first and then
+//! takes and wakes the stored waker. So a sample that arrives after the last empty take always
+//! finds a waker, and waking it unparks this thread; an unpark that comes before the park
+//! leaves the token set and `park_timeout` returns at once. Spurious returns (a stale waker of
+//! an earlier wait, an unrelated unpark) only cost one more empty take.
+
+use crate::Subscription;
+use futures::Stream;
+use ros2_client::ReadError;
+use serde::de::DeserializeOwned;
+use std::marker::PhantomData;
+use std::pin::pin;
+use std::sync::Arc;
+use std::task::{Context, Poll, Wake, Waker};
+use std::thread::Thread;
+use std::time::{Duration, Instant};
+
+/// Wakes by unparking the thread that created it.
+struct Unpark(Thread);
+
+impl Wake for Unpark {
+    fn wake(self: Arc<Self>) {
+        self.0.unpark();
+    }
+
+    fn wake_by_ref(self: &Arc<Self>) {
+        self.0.unpark();
+    }
+}
+
+/// One thread's waits on any number of subscriptions at once: [`Waiter::take`] each of them
+/// until it returns `None` (which arms it), then [`Waiter::park_until`].
+///
+/// Not `Send`: the waker unparks the thread that created the waiter, so only that thread may
+/// park on it.
+pub struct Waiter {
+    waker: Waker,
+    _this_thread_only: PhantomData<*const ()>,
+}
+
+impl Default for Waiter {
+    fn default() -> Self {
+        Waiter::new()
+    }
+}
+
+impl Waiter {
+    /// A waiter for the calling thread.
+    pub fn new() -> Waiter {
+        Waiter {
+            waker: Waker::from(Arc::new(Unpark(std::thread::current()))),
+            _this_thread_only: PhantomData,
+        }
+    }
+
+    /// The next sample of `subscription`, or `None` — and then the subscription will unpark
+    /// this thread when one arrives. A sample that does not decode is returned as its error
+    /// (the subscription is then not armed: take again).
+    pub fn take<M: DeserializeOwned + 'static>(
+        &self,
+        subscription: &Subscription<M>,
+    ) -> Result<Option<M>, ReadError> {
+        poll_once(subscription, &self.waker)
+    }
+
+    /// Parks until a subscription armed by [`Waiter::take`] has a sample, or until `deadline`.
+    /// May return early (spuriously): callers take again and decide.
+    pub fn park_until(&self, deadline: Instant) {
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::park_timeout(deadline - now);
+        }
+    }
+
+    /// Waits up to `timeout` for the next sample of `subscription`.
+    pub fn receive<M: DeserializeOwned + 'static>(
+        &self,
+        subscription: &Subscription<M>,
+        timeout: Duration,
+    ) -> Result<Option<M>, ReadError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(message) = self.take(subscription)? {
+                return Ok(Some(message));
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            self.park_until(deadline);
+        }
+    }
+}
+
+/// One poll of the subscription's sample stream: a sample, or `None` with `waker` stored to be
+/// woken for the next one.
+fn poll_once<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+    waker: &Waker,
+) -> Result<Option<M>, ReadError> {
+    let mut context = Context::from_waker(waker);
+    let mut stream = pin!(subscription.async_stream());
+    match stream.as_mut().poll_next(&mut context) {
+        Poll::Ready(Some(Ok((message, _info)))) => Ok(Some(message)),
+        Poll::Ready(Some(Err(error))) => Err(error),
+        // RustDDS's reader stream never ends; if it did, there is nothing to wait for.
+        Poll::Ready(None) | Poll::Pending => Ok(None),
+    }
+}
+
+/// The next sample of `subscription` if one is there now, without waiting and without arming a
+/// wake-up: for loops paced by a clock. Cheaper than ros2-client's `Subscription::take`, which
+/// first drains RustDDS's readiness notifications (a read system call each time) that nothing
+/// here waits on. It replaces a wake-up a [`Waiter`] armed on the same subscription, so use
+/// one or the other on a subscription, not both.
+pub fn try_take<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+) -> Result<Option<M>, ReadError> {
+    poll_once(subscription, Waker::noop())
+}
+
+thread_local! {
+    /// The waiter [`receive`] uses, one per thread, so a call allocates nothing.
+    static THREAD_WAITER: Waiter = Waiter::new();
+}
+
+/// Waits up to `timeout` for the next sample of `subscription`, blocked (no CPU while idle)
+/// and woken as the sample arrives. `Duration::ZERO` only takes what is there. A sample that
+/// does not decode is returned as the error it is.
+pub fn receive<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+    timeout: Duration,
+) -> Result<Option<M>, ReadError> {
+    THREAD_WAITER.with(|waiter| waiter.receive(subscription, timeout))
+}
