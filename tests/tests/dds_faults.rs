@@ -18,6 +18,7 @@
 //! Needs the release binaries: `cargo build --release --workspace --bins`
 //! (`BALANCEBOT_BIN_DIR` overrides where they are looked for).
 
+use balancebot_e2e::bin_dir;
 use balancebot_msgs::{
     AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
     StateEstimate, VoltageCommand,
@@ -41,17 +42,6 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-fn bin_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("BALANCEBOT_BIN_DIR") {
-        return PathBuf::from(dir);
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"))
-        .join("release")
 }
 
 /// A domain per test, away from 0 and from the ranges the other suites derive from their pid

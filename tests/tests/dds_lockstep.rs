@@ -6,22 +6,9 @@
 //! Needs the release binaries: `cargo build --release --workspace --bins` (tests/run.sh does it
 //! first). `BALANCEBOT_BIN_DIR` overrides where they are looked for.
 
+use balancebot_e2e::bin_dir;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn bin_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("BALANCEBOT_BIN_DIR") {
-        return PathBuf::from(dir);
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"))
-        .join("release")
-}
 
 /// A DDS domain per test (tests in this file run in parallel; each gets its own 0..=9 slot,
 /// offset by the process id so concurrent test processes are unlikely to collide either).

@@ -328,6 +328,29 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
             "{controller}: analyze failed:\n{}",
             String::from_utf8_lossy(&analyzed.stderr)
         );
+        let info = Command::new(binary("balancebot"))
+            .args(["bag", "info"])
+            .arg(&bag)
+            .output()
+            .expect("balancebot bag info starts");
+        let info = String::from_utf8_lossy(&info.stdout);
+        let status_count: u64 = info
+            .lines()
+            .find(|l| l.starts_with("| /hw_bridge/status |"))
+            .and_then(|l| {
+                l.trim_end_matches('|')
+                    .rsplit('|')
+                    .next()?
+                    .trim()
+                    .parse()
+                    .ok()
+            })
+            .unwrap_or_else(|| panic!("{controller}: no /hw_bridge/status in the bag:\n{info}"));
+        // 20 Hz over a 6 s run, plus one per fault
+        assert!(
+            status_count > 50,
+            "{controller}: {status_count} bridge status messages in the bag"
+        );
         let rows: serde_json::Value = serde_json::from_slice(&analyzed.stdout).unwrap();
         let rows = rows
             .as_array()

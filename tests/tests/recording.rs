@@ -8,6 +8,7 @@
 //! through `bag_dump` (recorder_node), one message per line. Every test has its own
 //! ROS_DOMAIN_ID, and discovery stays on loopback.
 
+use balancebot_e2e::bin_dir;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -24,20 +25,6 @@ const BINARIES: [&str; 7] = [
     "bag_dump",
 ];
 
-fn bin_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("BALANCEBOT_BIN_DIR") {
-        return PathBuf::from(dir);
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"))
-        .join("release")
-}
-
 fn binary(name: &str) -> PathBuf {
     for node in BINARIES {
         assert!(
@@ -49,13 +36,11 @@ fn binary(name: &str) -> PathBuf {
     bin_dir().join(name)
 }
 
-/// A command of `name` on loopback in `domain`.
+/// A command of `name` on loopback in `domain` (every binary checked first, with the build
+/// command in the message).
 fn command(name: &str, domain: u16) -> Command {
-    let mut command = Command::new(binary(name));
-    command
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env("ROS_DOMAIN_ID", domain.to_string());
-    command
+    binary(name);
+    balancebot_e2e::loopback_command(name, domain)
 }
 
 fn run_ok(mut command: Command, what: &str) -> Output {

@@ -48,9 +48,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 /// Longest wait for serial bytes in one pass: bounds how late a DDS command is forwarded.
 pub const SERIAL_POLL: Duration = Duration::from_micros(200);
 
-pub const STATUS_TOPIC: &str = "hw_bridge/status";
-pub const ARM_SERVICE: &str = "hw_bridge/arm";
-pub const DISARM_SERVICE: &str = "hw_bridge/disarm";
+pub use rosnode::topics::{
+    ARM_BRIDGE as ARM_SERVICE, BRIDGE_STATUS as STATUS_TOPIC, DISARM_BRIDGE as DISARM_SERVICE,
+};
 
 /// Frame of `state` and `joint_states`, as plant_sim's.
 const STATE_FRAME: &str = "base_link";

@@ -3,7 +3,9 @@
 use balancebot_msgs::RosMessage;
 use balancebot_msgs::rosgraph_msgs::Clock;
 use balancebot_msgs::sensor_msgs::{Imu, JointState};
-use balancebot_msgs::{AppliedDisturbance, ControllerStatus, StateEstimate, VoltageCommand};
+use balancebot_msgs::{
+    AppliedDisturbance, BridgeStatus, ControllerStatus, StateEstimate, VoltageCommand,
+};
 use ros2_client::QosProfile;
 use ros2_client::qos::History;
 use rosbag::qos::Qos;
@@ -91,6 +93,7 @@ pub fn catalogue() -> Vec<CatalogueEntry> {
             ControllerStatus::TYPE_NAME,
             false,
         ),
+        entry(topics::BRIDGE_STATUS, BridgeStatus::TYPE_NAME, false),
     ]
 }
 

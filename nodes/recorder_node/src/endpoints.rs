@@ -4,7 +4,8 @@
 use balancebot_msgs::rosgraph_msgs::Clock;
 use balancebot_msgs::sensor_msgs::{Imu, JointState};
 use balancebot_msgs::{
-    AppliedDisturbance, ControllerStatus, RosMessage, StateEstimate, VoltageCommand, cdr,
+    AppliedDisturbance, BridgeStatus, ControllerStatus, RosMessage, StateEstimate, VoltageCommand,
+    cdr,
 };
 use ros2_client::QosProfile;
 use rosnode::{Publisher, RosNode, Subscription};
@@ -142,6 +143,7 @@ pub fn subscribe(
         ControllerStatus::TYPE_NAME => {
             typed_subscription::<ControllerStatus>(node, topic, qos, no_clock)
         }
+        BridgeStatus::TYPE_NAME => typed_subscription::<BridgeStatus>(node, topic, qos, no_clock),
         other => Err(format!("type {other} is not one of balancebot's messages")),
     }
 }
@@ -162,6 +164,7 @@ pub fn advertise(
         VoltageCommand::TYPE_NAME => typed_publisher::<VoltageCommand>(node, topic, qos),
         AppliedDisturbance::TYPE_NAME => typed_publisher::<AppliedDisturbance>(node, topic, qos),
         ControllerStatus::TYPE_NAME => typed_publisher::<ControllerStatus>(node, topic, qos),
+        BridgeStatus::TYPE_NAME => typed_publisher::<BridgeStatus>(node, topic, qos),
         other => Err(format!("type {other} is not one of balancebot's messages")),
     }
 }

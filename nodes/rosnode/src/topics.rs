@@ -9,8 +9,10 @@
 //! | `voltage_command` | `balancebot_msgs/msg/VoltageCommand` | [`qos::reliable`] | controller → plant_sim / hw_bridge |
 //! | `disturbance` | `balancebot_msgs/msg/AppliedDisturbance` | [`qos::reliable`] | disturbance → plant_sim (and the controller, for a position offset) |
 //! | `controller/status` | `balancebot_msgs/msg/ControllerStatus` | [`qos::status`] | controller → anyone |
+//! | `hw_bridge/status` | `balancebot_msgs/msg/BridgeStatus` | [`qos::status`] | hw_bridge → anyone |
 //! | service `controller/set_strategy` | `balancebot_msgs/srv/SetStrategy` | services | → controller |
 //! | service `disturbance/trigger` | `std_srvs/srv/Trigger` | services | → disturbance |
+//! | services `hw_bridge/arm`, `hw_bridge/disarm` | `std_srvs/srv/Trigger` | services | → hw_bridge |
 //!
 //! # Lockstep (sim time)
 //! One control period per command, so a run is as fast as the loop can go and two runs give
@@ -60,6 +62,9 @@ pub const JOINT_STATES: &str = "joint_states";
 pub const VOLTAGE_COMMAND: &str = "voltage_command";
 pub const DISTURBANCE: &str = "disturbance";
 pub const CONTROLLER_STATUS: &str = "controller/status";
+pub const BRIDGE_STATUS: &str = "hw_bridge/status";
+pub const ARM_BRIDGE: &str = "hw_bridge/arm";
+pub const DISARM_BRIDGE: &str = "hw_bridge/disarm";
 pub const SET_STRATEGY: &str = "controller/set_strategy";
 pub const TRIGGER_DISTURBANCE: &str = "disturbance/trigger";
 
