@@ -40,3 +40,116 @@ pub fn loopback_command(name: &str, domain: u16) -> Command {
         .env("ROS_DOMAIN_ID", domain.to_string());
     command
 }
+
+/// A node process on loopback DDS in its own domain, stdout and stderr in files (read back
+/// for assertions and failure messages); killed and reaped when dropped, so no test leaves one
+/// behind.
+pub struct NodeProcess {
+    pub name: String,
+    pub child: std::process::Child,
+    stdout: PathBuf,
+    stderr: PathBuf,
+}
+
+impl NodeProcess {
+    /// Starts `binary` with `args` in ROS domain `domain`, logs as `dir/<tag>.out|.err`. The
+    /// environment's RMW choice and static peers are removed so that only loopback discovery
+    /// is in play.
+    pub fn spawn<S: AsRef<std::ffi::OsStr>>(
+        binary: &Path,
+        tag: &str,
+        dir: &Path,
+        domain: u16,
+        args: &[S],
+    ) -> NodeProcess {
+        let stdout = dir.join(format!("{tag}.out"));
+        let stderr = dir.join(format!("{tag}.err"));
+        let child = Command::new(binary)
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env_remove("RMW_IMPLEMENTATION")
+            .env_remove("ROS_STATIC_PEERS")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::fs::File::create(&stdout).expect("stdout log"))
+            .stderr(std::fs::File::create(&stderr).expect("stderr log"))
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", binary.display()));
+        NodeProcess {
+            name: tag.to_string(),
+            child,
+            stdout,
+            stderr,
+        }
+    }
+
+    pub fn stdout(&self) -> String {
+        std::fs::read_to_string(&self.stdout).unwrap_or_default()
+    }
+
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+
+    /// Waits until stdout has a line starting with `prefix` and returns when it was seen;
+    /// panics if the process exits first or the timeout passes.
+    pub fn wait_for_line(
+        &mut self,
+        prefix: &str,
+        timeout: std::time::Duration,
+    ) -> std::time::Instant {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if self.stdout().lines().any(|l| l.starts_with(prefix)) {
+                return std::time::Instant::now();
+            }
+            if let Some(status) = self.child.try_wait().expect("try_wait") {
+                panic!(
+                    "{} exited ({status}) before printing '{prefix}':\n{}",
+                    self.name,
+                    self.stderr()
+                );
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{}: no '{prefix}' within {timeout:?}\nstderr:\n{}",
+                self.name,
+                self.stderr()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+
+    /// Sends `signal` (a `kill` name: INT, KILL, STOP, CONT, …).
+    pub fn signal(&self, signal: &str) {
+        let sent = Command::new("kill")
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(sent.success(), "kill -{signal} {}", self.name);
+    }
+
+    /// Waits for the process to exit; panics (with its stderr) after `timeout`.
+    pub fn wait(&mut self, timeout: std::time::Duration) -> std::process::ExitStatus {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().expect("try_wait") {
+                return status;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{} did not exit within {timeout:?}\nstderr:\n{}",
+                self.name,
+                self.stderr()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

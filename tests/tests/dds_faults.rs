@@ -18,14 +18,13 @@
 //! Needs the release binaries: `cargo build --release --workspace --bins`
 //! (`BALANCEBOT_BIN_DIR` overrides where they are looked for).
 
-use balancebot_e2e::bin_dir;
+use balancebot_e2e::NodeProcess;
 use balancebot_msgs::{
     AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
     StateEstimate, VoltageCommand,
 };
 use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Arc;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -56,104 +55,9 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A node process with stdout and stderr in files; killed (and reaped) when dropped.
-struct Proc {
-    name: String,
-    child: Child,
-    stdout: PathBuf,
-    stderr: PathBuf,
-}
-
-impl Proc {
-    fn spawn(binary: &str, dir: &Path, domain: u16, args: &[&str]) -> Proc {
-        let path = bin_dir().join(binary);
-        assert!(
-            path.exists(),
-            "{} missing: run `cargo build --release --workspace --bins` first",
-            path.display()
-        );
-        let stdout = dir.join(format!("{binary}.out"));
-        let stderr = dir.join(format!("{binary}.err"));
-        let child = Command::new(&path)
-            .args(args)
-            .env("ROS_DOMAIN_ID", domain.to_string())
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .env_remove("RMW_IMPLEMENTATION")
-            .env_remove("ROS_STATIC_PEERS")
-            .stdin(Stdio::null())
-            .stdout(std::fs::File::create(&stdout).unwrap())
-            .stderr(std::fs::File::create(&stderr).unwrap())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {}: {e}", path.display()));
-        Proc {
-            name: binary.to_string(),
-            child,
-            stdout,
-            stderr,
-        }
-    }
-
-    fn stdout(&self) -> String {
-        std::fs::read_to_string(&self.stdout).unwrap_or_default()
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    /// Waits until stdout has a line starting with `prefix`; fails if the process exits first.
-    fn wait_for_line(&mut self, prefix: &str, timeout: Duration) -> Instant {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if self.stdout().lines().any(|l| l.starts_with(prefix)) {
-                return Instant::now();
-            }
-            if let Some(status) = self.child.try_wait().unwrap() {
-                panic!(
-                    "{} exited ({status}) before printing '{prefix}':\n{}",
-                    self.name,
-                    self.stderr()
-                );
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{}: no '{prefix}' within {timeout:?}\nstderr:\n{}",
-                self.name,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
-
-    fn signal(&self, signal: &str) {
-        let sent = Command::new("kill")
-            .args([&format!("-{signal}"), &self.child.id().to_string()])
-            .status()
-            .expect("kill runs");
-        assert!(sent.success(), "kill -{signal} {}", self.name);
-    }
-
-    fn wait(&mut self, timeout: Duration) -> ExitStatus {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return status;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{} did not exit within {timeout:?}",
-                self.name
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// A node binary of the workspace as a [`NodeProcess`] on loopback in `domain`.
+fn spawn_node(binary: &str, dir: &Path, domain: u16, args: &[&str]) -> NodeProcess {
+    NodeProcess::spawn(&balancebot_e2e::binary(binary), binary, dir, domain, args)
 }
 
 /// `t, x, x_dot, theta, theta_dot, voltage` rows of the plant's trajectory CSV.
@@ -289,8 +193,8 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
     let csv = dir.join("plant.csv");
     let pusher = Pusher::new(domain, 1.0);
     let args = plant_args(&csv, &[&format!("run.command_timeout_s:={TIMEOUT_S}")]);
-    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
-    let mut controller = Proc::spawn(
+    let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
+    let mut controller = spawn_node(
         "controller",
         &dir,
         domain,
@@ -469,9 +373,9 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
         status,
         states,
     };
-    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
     // The nonlinear-12v preset is the controller's built-in default; PD first.
-    let mut controller = Proc::spawn(
+    let mut controller = spawn_node(
         "controller",
         &dir,
         domain,
@@ -617,7 +521,7 @@ fn non_finite_voltage_commands_are_rejected_and_the_plant_goes_on() {
     let states = node
         .subscription::<StateEstimate>(topics::STATE, qos::reliable())
         .unwrap();
-    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
     let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
     let mut sent = 0usize;
     let publish_bad = |sent: &mut usize| {
@@ -696,13 +600,13 @@ fn a_realtime_plant_holds_a_tilted_start_until_the_first_command() {
     let dir = scratch("hold");
     let csv = dir.join("plant.csv");
     let args = plant_args(&csv, &[&format!("initial_state.tilt_rad:={TILT_RAD}")]);
-    let mut plant = Proc::spawn("plant_sim", &dir, domain, &refs(&args));
+    let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
     std::thread::sleep(CONTROLLER_LATE);
     assert!(
         !plant.stdout().contains(topics::READY_LINE_PREFIX),
         "ready without any controller"
     );
-    let _controller = Proc::spawn(
+    let _controller = spawn_node(
         "controller",
         &dir,
         domain,

@@ -27,11 +27,11 @@
 //! Needs the controller binary: `cargo build --release -p controller_node`
 //! (`BALANCEBOT_BIN_DIR` overrides where it is looked for).
 
+use balancebot_e2e::NodeProcess;
 use balancebot_msgs::std_srvs::{Trigger, TriggerRequest, TriggerResponse};
 use balancebot_msgs::{AppliedDisturbance, BridgeStatus, StateEstimate};
 use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -55,132 +55,20 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
         .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+/// The real controller node, from the workspace's release build (`cargo test` builds only
+/// this package's binaries).
 fn controller_binary() -> PathBuf {
-    let dir = match std::env::var_os("BALANCEBOT_BIN_DIR") {
-        Some(dir) => PathBuf::from(dir),
-        None => {
-            let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-                .parent()
-                .and_then(Path::parent)
-                .unwrap();
-            std::env::var_os("CARGO_TARGET_DIR")
-                .map(PathBuf::from)
-                .unwrap_or_else(|| root.join("target"))
-                .join("release")
-        }
-    };
-    let path = dir.join("controller");
-    assert!(
-        path.exists(),
-        "{} missing: run `cargo build --release -p controller_node` first",
-        path.display()
-    );
-    path
-}
-
-/// A node process with stdout and stderr in files; killed (and reaped) when dropped.
-struct Proc {
-    name: String,
-    child: Child,
-    stdout: PathBuf,
-    stderr: PathBuf,
-}
-
-impl Proc {
-    fn spawn(binary: &Path, tag: &str, dir: &Path, domain: u16, args: &[String]) -> Proc {
-        let stdout = dir.join(format!("{tag}.out"));
-        let stderr = dir.join(format!("{tag}.err"));
-        let child = Command::new(binary)
-            .args(args)
-            .env("ROS_DOMAIN_ID", domain.to_string())
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .env_remove("RMW_IMPLEMENTATION")
-            .env_remove("ROS_STATIC_PEERS")
-            .stdin(Stdio::null())
-            .stdout(std::fs::File::create(&stdout).unwrap())
-            .stderr(std::fs::File::create(&stderr).unwrap())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {}: {e}", binary.display()));
-        Proc {
-            name: tag.to_string(),
-            child,
-            stdout,
-            stderr,
-        }
-    }
-
-    fn stdout(&self) -> String {
-        std::fs::read_to_string(&self.stdout).unwrap_or_default()
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    /// Waits until stdout has a line starting with `prefix`; fails if the process exits first.
-    fn wait_for_line(&mut self, prefix: &str, timeout: Duration) {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if self.stdout().lines().any(|l| l.starts_with(prefix)) {
-                return;
-            }
-            if let Some(status) = self.child.try_wait().unwrap() {
-                panic!(
-                    "{} exited ({status}) before printing '{prefix}':\n{}",
-                    self.name,
-                    self.stderr()
-                );
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{}: no '{prefix}' within {timeout:?}\nstderr:\n{}",
-                self.name,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
-
-    fn signal(&self, signal: &str) {
-        let sent = Command::new("kill")
-            .args([&format!("-{signal}"), &self.child.id().to_string()])
-            .status()
-            .expect("kill runs");
-        assert!(sent.success(), "kill -{signal} {}", self.name);
-    }
-
-    fn wait(&mut self, timeout: Duration) -> ExitStatus {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return status;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{} did not exit within {timeout:?}\nstderr:\n{}",
-                self.name,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+    balancebot_e2e::binary("controller")
 }
 
 fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|s| s.to_string()).collect()
 }
 
-fn emulator(dir: &Path, tag: &str, link: &Path, extra: &[&str]) -> Proc {
+fn emulator(dir: &Path, tag: &str, link: &Path, extra: &[&str]) -> NodeProcess {
     let mut args = strings(&["--link", link.to_str().unwrap(), "--seed", "7"]);
     args.extend(strings(extra));
-    let mut proc = Proc::spawn(
+    let mut proc = NodeProcess::spawn(
         Path::new(env!("CARGO_BIN_EXE_mcu_emulator")),
         tag,
         dir,
@@ -191,14 +79,14 @@ fn emulator(dir: &Path, tag: &str, link: &Path, extra: &[&str]) -> Proc {
     proc
 }
 
-fn bridge(dir: &Path, domain: u16, link: &Path, extra: &[&str]) -> Proc {
+fn bridge(dir: &Path, domain: u16, link: &Path, extra: &[&str]) -> NodeProcess {
     let mut args = strings(&["--ros-args", "-p"]);
     args.push(format!("port:={}", link.display()));
     for param in RELAXED.iter().chain(extra) {
         args.push("-p".into());
         args.push(param.to_string());
     }
-    Proc::spawn(
+    NodeProcess::spawn(
         Path::new(env!("CARGO_BIN_EXE_hw_bridge")),
         "hw_bridge",
         dir,
@@ -207,7 +95,7 @@ fn bridge(dir: &Path, domain: u16, link: &Path, extra: &[&str]) -> Proc {
     )
 }
 
-fn controller(dir: &Path, domain: u16) -> Proc {
+fn controller(dir: &Path, domain: u16) -> NodeProcess {
     let args = strings(&[
         "--ros-args",
         "-p",
@@ -217,7 +105,7 @@ fn controller(dir: &Path, domain: u16) -> Proc {
         "-p",
         "run.stale_state_periods:=30",
     ]);
-    Proc::spawn(&controller_binary(), "controller", dir, domain, &args)
+    NodeProcess::spawn(&controller_binary(), "controller", dir, domain, &args)
 }
 
 /// `t, x, x_dot, theta, theta_dot, voltage` rows of a trajectory or truth CSV.
