@@ -546,8 +546,14 @@ fn start_recorder(
     std::fs::write(&provenance_path, text)
         .map_err(|e| format!("{}: {e}", provenance_path.display()))?;
     let params_path = options.run_dir.join("recorder.params.yaml");
+    // a topic no node of this run publishes would only be an empty channel in the bag: the
+    // bridge's status in a simulation, /clock on hardware (it runs on the wall clock)
+    let absent_topic = match options.plant {
+        PlantSide::Sim => "hw_bridge/status",
+        PlantSide::Hw { .. } => "clock",
+    };
     let params = format!(
-        "recorder:\n  ros__parameters:\n    run:\n      bag_path: {}\n      use_sim_time: {}\n      provenance_file: {}\n",
+        "recorder:\n  ros__parameters:\n    exclude_topics: [{absent_topic}]\n    run:\n      bag_path: {}\n      use_sim_time: {}\n      provenance_file: {}\n",
         yaml_string(&bag_dir.display().to_string()),
         options.time == TimeMode::Lockstep,
         yaml_string(&provenance_path.display().to_string()),

@@ -109,6 +109,9 @@ pub struct Selection {
     pub names: Vec<String>,
     /// Matched against the absolute name (`/controller/status`); `None`: no pattern.
     pub pattern: Option<regex::Regex>,
+    /// Names never selected, whatever the list or pattern say (`ros2 bag record
+    /// --exclude-topics`); relative or absolute.
+    pub excluded: Vec<String>,
 }
 
 impl Selection {
@@ -119,18 +122,30 @@ impl Selection {
         } else {
             Some(regex::Regex::new(pattern).map_err(|e| format!("topics_regex: {e}"))?)
         };
-        Ok(Selection { names, pattern })
+        Ok(Selection {
+            names,
+            pattern,
+            excluded: Vec::new(),
+        })
+    }
+
+    /// The same selection without `names`.
+    pub fn excluding(mut self, names: Vec<String>) -> Selection {
+        self.excluded = names;
+        self
     }
 
     /// With neither a list nor a pattern everything is selected; with both, either selects.
     pub fn selects(&self, absolute_name: &str) -> bool {
+        let relative = absolute_name.trim_start_matches('/');
+        let named = |n: &String| n == absolute_name || n.trim_start_matches('/') == relative;
+        if self.excluded.iter().any(named) {
+            return false;
+        }
         if self.names.is_empty() && self.pattern.is_none() {
             return true;
         }
-        let relative = absolute_name.trim_start_matches('/');
-        self.names
-            .iter()
-            .any(|n| n == absolute_name || n.trim_start_matches('/') == relative)
+        self.names.iter().any(named)
             || self
                 .pattern
                 .as_ref()
@@ -167,6 +182,14 @@ mod tests {
         let pattern = Selection::new(vec![], "^/controller/").unwrap();
         assert!(pattern.selects("/controller/status") && !pattern.selects("/state"));
         assert!(Selection::new(vec![], "(").is_err());
+        let without_bridge = Selection::new(vec![], "")
+            .unwrap()
+            .excluding(vec!["hw_bridge/status".into()]);
+        assert!(without_bridge.selects("/state") && !without_bridge.selects("/hw_bridge/status"));
+        let listed_but_excluded = Selection::new(vec!["state".into()], "")
+            .unwrap()
+            .excluding(vec!["/state".into()]);
+        assert!(!listed_but_excluded.selects("/state"));
     }
 
     #[test]

@@ -26,8 +26,9 @@ recorder: records balancebot's topics into a rosbag2 (Jazzy, MCAP) bag folder.
 Parameters (--ros-args --params-file FILE -p KEY:=VALUE):
   topics: [state, /voltage_command]   topics to record (default: all of the topic table:
                                       clock, state, imu, joint_states, voltage_command,
-                                      disturbance, controller/status)
+                                      disturbance, controller/status, hw_bridge/status)
   topics_regex: '^/controller/'       or select by pattern on the absolute name
+  exclude_topics: [hw_bridge/status]  never record these (as ros2 bag record --exclude-topics)
   run.bag_path: DIR                   bag folder (default bags/recording-<unix s>-<pid>)
   run.use_sim_time: true|false        log time = newest /clock (true) or receive time
                                       (false); unset: receive time until a /clock arrives
@@ -42,6 +43,7 @@ SIGINT/SIGTERM finish the bag (summary, metadata.yaml).";
 struct SelectionParams {
     topics: Vec<String>,
     topics_regex: String,
+    exclude_topics: Vec<String>,
 }
 
 impl Validate for SelectionParams {
@@ -114,7 +116,8 @@ fn run() -> Result<(), String> {
         .read_excluding(node.name(), "", &["run"])
         .map_err(|e| e.to_string())?;
     let run: RunParams = node.read_params("run").map_err(|e| e.to_string())?;
-    let selection = Selection::new(selection_params.topics, &selection_params.topics_regex)?;
+    let selection = Selection::new(selection_params.topics, &selection_params.topics_regex)?
+        .excluding(selection_params.exclude_topics);
     let provenance = if run.provenance_file.is_empty() {
         Provenance::default()
     } else {
