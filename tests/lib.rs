@@ -129,6 +129,25 @@ impl NodeProcess {
         assert!(sent.success(), "kill -{signal} {}", self.name);
     }
 
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// SIGINT (as `ros2 launch` stops a node), then up to `grace` for it to exit; true when it
+    /// exited 0 in time (otherwise it is killed when dropped).
+    pub fn interrupt(&mut self, grace: std::time::Duration) -> bool {
+        self.signal("INT");
+        let deadline = std::time::Instant::now() + grace;
+        while std::time::Instant::now() < deadline {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return status.success();
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        eprintln!("{} did not stop within {grace:?}", self.name);
+        false
+    }
+
     /// Waits for the process to exit; panics (with its stderr) after `timeout`.
     pub fn wait(&mut self, timeout: std::time::Duration) -> std::process::ExitStatus {
         let deadline = std::time::Instant::now() + timeout;

@@ -13,12 +13,11 @@
 //! The emulator's truth CSV (its true state, not the bridge's estimate) is what the
 //! assertions judge. Needs the release binaries: `cargo build --release --workspace --bins`.
 
-use balancebot_e2e::{binary, loopback_command};
-use std::io::{BufRead, BufReader};
+use balancebot_e2e::{NodeProcess, binary, loopback_command};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The tests measure a 1 kHz loop in real time: one at a time on a 2-core machine.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -39,100 +38,29 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A child process that is interrupted (then killed) when dropped, so no test leaves one behind.
-struct Guard {
-    name: String,
-    child: Option<Child>,
-}
-
-impl Guard {
-    fn new(name: &str, child: Child) -> Guard {
-        Guard {
-            name: name.to_string(),
-            child: Some(child),
-        }
-    }
-
-    fn pid(&self) -> u32 {
-        self.child.as_ref().map(Child::id).unwrap_or(0)
-    }
-
-    fn is_running(&mut self) -> bool {
-        self.child
-            .as_mut()
-            .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
-    }
-
-    /// SIGINT, then up to `grace` for a clean exit; returns whether it exited 0.
-    fn interrupt(&mut self, grace: Duration) -> bool {
-        let Some(mut child) = self.child.take() else {
-            return false;
-        };
-        let _ = Command::new("kill")
-            .args(["-INT", &child.id().to_string()])
-            .status();
-        let deadline = Instant::now() + grace;
-        while Instant::now() < deadline {
-            if let Ok(Some(status)) = child.try_wait() {
-                return status.success();
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        eprintln!("{} did not stop within {grace:?}: killed", self.name);
-        let _ = child.kill();
-        let _ = child.wait();
-        false
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(mut child) = self.child.take() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
-
-/// Starts `mcu_emulator` on a pty linked at `link` and waits for its ready line.
-fn start_emulator(link: &Path, truth_csv: &Path, seed: u64, log: &Path) -> Guard {
-    let mut child = Command::new(binary("mcu_emulator"))
-        .arg("--link")
-        .arg(link)
-        .arg("--truth-csv")
-        .arg(truth_csv)
-        .args(["--seed", &seed.to_string()])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(log).unwrap())
-        .spawn()
-        .expect("mcu_emulator starts");
-    let stdout = child.stdout.take().unwrap();
-    let mut guard = Guard::new("mcu_emulator", child);
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(10))
-        .expect("mcu_emulator prints its ready line");
-    assert!(
-        line.starts_with("mcu_emulator-ready"),
-        "unexpected first line of mcu_emulator: {line}"
-    );
-    assert!(guard.is_running());
-    guard
+/// Starts `mcu_emulator` on a pty linked at `link` (logs `dir/<tag>.err`) and waits for its
+/// ready line.
+fn start_emulator(dir: &Path, tag: &str, link: &Path, truth_csv: &Path, seed: u64) -> NodeProcess {
+    let args: [std::ffi::OsString; 6] = [
+        "--link".into(),
+        link.into(),
+        "--truth-csv".into(),
+        truth_csv.into(),
+        "--seed".into(),
+        seed.to_string().into(),
+    ];
+    // the emulator speaks no DDS: the domain is only NodeProcess's environment
+    let mut emulator = NodeProcess::spawn(&binary("mcu_emulator"), tag, dir, 0, &args);
+    emulator.wait_for_line("mcu_emulator-ready", Duration::from_secs(10));
+    emulator
 }
 
 /// The forwarded pushes the emulator applied that began at or after `after_s`: (onset, how
 /// long it was on within 0.5 s of the onset), s in the emulator's time, from its log lines
 /// `external input F N, T N·m at t = S s (HIL)`. Summed, because on a loaded machine a gap in
 /// the disturbance stream longer than the bridge's watchdog splits one push into pieces.
-fn pushes(emulator_log: &Path, after_s: f64) -> Vec<(f64, f64)> {
-    let text = std::fs::read_to_string(emulator_log).unwrap_or_default();
-    let changes: Vec<(f64, f64)> = text
+fn pushes(emulator_log: &str, after_s: f64) -> Vec<(f64, f64)> {
+    let changes: Vec<(f64, f64)> = emulator_log
         .lines()
         .filter(|l| l.contains("external input"))
         .filter_map(|line| {
@@ -213,15 +141,14 @@ impl Truth {
 
 /// Checks that a forwarded push reached the emulated robot and moved it: the first push that
 /// began at least 1.5 s after the robot was released (its release transient dies out by then).
-fn assert_push_arrived(label: &str, emulator_log: &Path, truth: &Truth) {
+fn assert_push_arrived(label: &str, emulator_log: &str, truth: &Truth) {
     let released_s = truth.released()[0][0];
     let (onset_s, width_s) = pushes(emulator_log, released_s + 1.5)
         .first()
         .copied()
         .unwrap_or_else(|| {
             panic!(
-                "{label}: the emulator applied no push 1.5 s after the release at {released_s} s; its log:\n{}",
-                std::fs::read_to_string(emulator_log).unwrap_or_default()
+                "{label}: the emulator applied no push 1.5 s after the release at {released_s} s; its log:\n{emulator_log}"
             )
         });
     assert!(
@@ -262,9 +189,10 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
     let dir = scratch("four");
     for (index, controller) in ["pd", "lqr", "smc", "flc"].into_iter().enumerate() {
         let link = dir.join(format!("tty-{controller}"));
-        let emulator_log = dir.join(format!("emulator-{controller}.log"));
         let truth_csv = dir.join(format!("truth-{controller}.csv"));
-        let mut emulator = start_emulator(&link, &truth_csv, 11 + index as u64, &emulator_log);
+        let emulator_tag = format!("emulator-{controller}");
+        let mut emulator =
+            start_emulator(&dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
         let run_dir = dir.join(format!("run-{controller}"));
         let out = loopback_command("balancebot", domain(index as u32))
             .args(["run", "--plant", "hw", "--port"])
@@ -307,7 +235,7 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
         );
         let peak = Truth::max_abs_tilt(free);
         assert!(peak < MAX_TILT_RAD, "{controller}: |θ| reached {peak} rad");
-        assert_push_arrived(controller, &emulator_log, &truth);
+        assert_push_arrived(controller, &emulator.stderr(), &truth);
         let tail = &free[free.len() - 500..];
         let tail_peak = Truth::max_abs_tilt(tail);
         assert!(
@@ -383,33 +311,18 @@ fn params_file(dir: &Path, node: &str, lines: &[&str]) -> PathBuf {
     path
 }
 
-fn start_node(name: &str, domain: u16, params: &Path, log: &Path) -> Guard {
-    let child = loopback_command(name, domain)
-        .arg("--ros-args")
-        .arg("--params-file")
-        .arg(params)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap())
-        .spawn()
-        .unwrap_or_else(|e| panic!("{name} starts: {e}"));
-    Guard::new(name, child)
+fn start_node(name: &str, dir: &Path, domain: u16, params: &Path) -> NodeProcess {
+    let args: [&std::ffi::OsStr; 3] = [
+        "--ros-args".as_ref(),
+        "--params-file".as_ref(),
+        params.as_ref(),
+    ];
+    NodeProcess::spawn(&binary(name), name, dir, domain, &args)
 }
 
-/// Waits until `child` exits by itself (a plant side with `run.duration_s`); true when it
-/// exited 0.
-fn wait_exit(guard: &mut Guard, timeout: Duration) -> bool {
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if let Some(child) = guard.child.as_mut()
-            && let Ok(Some(status)) = child.try_wait()
-        {
-            guard.child = None;
-            return status.success();
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    false
+/// Waits until a plant side with `run.duration_s` exits by itself; true when it exited 0.
+fn finished_cleanly(node: &mut NodeProcess) -> bool {
+    node.wait(Duration::from_secs(60)).success()
 }
 
 fn trajectory_tilts(path: &Path) -> Vec<f64> {
@@ -455,19 +368,9 @@ fn the_same_controller_and_disturbance_processes_close_the_loop_with_plant_sim_t
             ),
         ],
     );
-    let mut controller = start_node(
-        "controller",
-        domain,
-        &controller_params,
-        &dir.join("controller.log"),
-    );
-    let mut disturbance = start_node(
-        "disturbance",
-        domain,
-        &disturbance_params,
-        &dir.join("disturbance.log"),
-    );
-    let (controller_pid, disturbance_pid) = (controller.pid(), disturbance.pid());
+    let mut controller = start_node("controller", &dir, domain, &controller_params);
+    let mut disturbance = start_node("disturbance", &dir, domain, &disturbance_params);
+    let (controller_pid, disturbance_pid) = (controller.child.id(), disturbance.child.id());
 
     // 1. plant_sim closes the loop for 4 s
     let sim_csv = dir.join("plant_sim.csv");
@@ -481,11 +384,11 @@ fn the_same_controller_and_disturbance_processes_close_the_loop_with_plant_sim_t
             &format!("  trajectory_csv: '{}'", sim_csv.display()),
         ],
     );
-    let mut plant_sim = start_node("plant_sim", domain, &sim_params, &dir.join("plant_sim.log"));
+    let mut plant_sim = start_node("plant_sim", &dir, domain, &sim_params);
     assert!(
-        wait_exit(&mut plant_sim, Duration::from_secs(60)),
-        "plant_sim did not finish its 4 s run; log:\n{}",
-        std::fs::read_to_string(dir.join("plant_sim.log")).unwrap_or_default()
+        finished_cleanly(&mut plant_sim),
+        "plant_sim did not finish its 4 s run cleanly; log:\n{}",
+        plant_sim.stderr()
     );
     let sim_tilts = trajectory_tilts(&sim_csv);
     // 4 s at 1 kHz; a loaded machine makes plant_sim integrate missed periods in one cycle
@@ -501,7 +404,7 @@ fn the_same_controller_and_disturbance_processes_close_the_loop_with_plant_sim_t
     assert!(controller.is_running() && disturbance.is_running());
     let link = dir.join("tty");
     let truth_csv = dir.join("truth.csv");
-    let mut emulator = start_emulator(&link, &truth_csv, 5, &dir.join("emulator.log"));
+    let mut emulator = start_emulator(&dir, "emulator", &link, &truth_csv, 5);
     let bridge_csv = dir.join("hw_bridge.csv");
     let bridge_params = params_file(
         &dir,
@@ -526,16 +429,11 @@ fn the_same_controller_and_disturbance_processes_close_the_loop_with_plant_sim_t
             &format!("  trajectory_csv: '{}'", bridge_csv.display()),
         ],
     );
-    let mut bridge = start_node(
-        "hw_bridge",
-        domain,
-        &bridge_params,
-        &dir.join("hw_bridge.log"),
-    );
+    let mut bridge = start_node("hw_bridge", &dir, domain, &bridge_params);
     assert!(
-        wait_exit(&mut bridge, Duration::from_secs(60)),
-        "hw_bridge did not finish its 6 s run; log:\n{}",
-        std::fs::read_to_string(dir.join("hw_bridge.log")).unwrap_or_default()
+        finished_cleanly(&mut bridge),
+        "hw_bridge did not finish its 6 s run cleanly; log:\n{}",
+        bridge.stderr()
     );
     assert!(emulator.interrupt(Duration::from_secs(10)));
     let truth = Truth::read(&truth_csv);
@@ -547,13 +445,13 @@ fn the_same_controller_and_disturbance_processes_close_the_loop_with_plant_sim_t
     );
     let peak = Truth::max_abs_tilt(free);
     assert!(peak < MAX_TILT_RAD, "hw_bridge: |θ| reached {peak} rad");
-    assert_push_arrived("swap, hw_bridge", &dir.join("emulator.log"), &truth);
+    assert_push_arrived("swap, hw_bridge", &emulator.stderr(), &truth);
     assert!(!trajectory_tilts(&bridge_csv).is_empty());
 
     // the very same processes served both plant sides
     assert!(controller.is_running() && disturbance.is_running());
     assert_eq!(
-        (controller.pid(), disturbance.pid()),
+        (controller.child.id(), disturbance.child.id()),
         (controller_pid, disturbance_pid)
     );
     assert!(controller.interrupt(Duration::from_secs(10)));
