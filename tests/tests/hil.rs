@@ -103,14 +103,18 @@ impl Truth {
         Truth { rows }
     }
 
-    /// Rows from the first one where the motors were driven (the robot is held until armed).
+    /// Rows from the first to the last one where the motors were driven: the robot is held
+    /// until armed, and once the run ends the bridge zeroes the motors and the robot falls
+    /// while the test has not yet stopped the emulator (up to 0.9 s of rows measured on a
+    /// loaded machine; judging those failed CI once).
     fn released(&self) -> &[[f64; 4]] {
         let first = self
             .rows
             .iter()
             .position(|r| r[3] != 0.0)
             .expect("the motors were driven at some point");
-        &self.rows[first..]
+        let last = self.rows.iter().rposition(|r| r[3] != 0.0).unwrap_or(first);
+        &self.rows[first..=last]
     }
 
     fn max_abs_tilt(rows: &[[f64; 4]]) -> f64 {
@@ -183,6 +187,10 @@ const MAX_TILT_RAD: f64 = 0.1;
 /// rad after a push, 0.002–0.008 rad in the half second before one (sensor noise, the release).
 const PUSH_TILT_RAD: f64 = 0.01;
 
+/// Largest |θ| in the last 0.5 s the motors were driven, some 3 s after the push: at most
+/// 0.0037 rad over 68 runs of the four controllers here (sensor noise, PD's slow x loop).
+const SETTLED_TILT_RAD: f64 = 0.01;
+
 #[test]
 fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag_analyzes() {
     let _serial = serial();
@@ -239,7 +247,7 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
         let tail = &free[free.len() - 500..];
         let tail_peak = Truth::max_abs_tilt(tail);
         assert!(
-            tail_peak < PUSH_TILT_RAD,
+            tail_peak < SETTLED_TILT_RAD,
             "{controller}: still |θ| = {tail_peak} rad in the last 0.5 s"
         );
 
