@@ -326,6 +326,20 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
             "run.duration_s",
             format!("{:?}", setup.run.duration_s + 5.0),
         )?;
+    } else {
+        // the grid and the end of the plant's periods, for publishing ahead of the ticks
+        set(
+            &mut parameters,
+            setup::DISTURBANCE_NODE,
+            "run.control_period_s",
+            format!("{:?}", setup.controller.control_period_s),
+        )?;
+        set(
+            &mut parameters,
+            setup::DISTURBANCE_NODE,
+            "run.duration_s",
+            format!("{:?}", setup.run.duration_s),
+        )?;
     }
 
     let mut nodes_to_start: Vec<&'static str> = vec!["controller", plant_node];

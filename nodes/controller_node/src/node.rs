@@ -106,7 +106,7 @@ pub fn run() -> Result<bool, String> {
         .subscription::<StateEstimate>(topics::STATE, qos::reliable())
         .map_err(dds)?;
     let disturbances = node
-        .subscription::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
+        .subscription::<AppliedDisturbance>(topics::DISTURBANCE, qos::disturbance())
         .map_err(dds)?;
     let commands = node
         .publisher::<VoltageCommand>(topics::VOLTAGE_COMMAND, qos::reliable())

@@ -2,13 +2,19 @@
 //!
 //! The node plays one [`disturbance::Disturbance`] (profile + injection point, from the
 //! `disturbance` section of the parameter files) on the `disturbance` topic:
-//! - **lockstep**: one `AppliedDisturbance` for every `clock` tick, stamped with that tick and
-//!   holding the profile's value there (a repeated tick is answered again: the value is a
-//!   function of time, so the answer is the same);
+//! - **lockstep**: one `AppliedDisturbance` for every control period, stamped with that
+//!   period's `t_k` and holding the profile's value there. The value is a function of time, so
+//!   the node publishes up to `run.lookahead_s` ahead of the newest `clock` tick
+//!   ([`LockstepSchedule`]): the plant then seldom waits for this node, and the loop's period
+//!   is one plant → controller → plant round trip. A tick off the `run.control_period_s` grid
+//!   is answered on its own, and a repeated tick (the plant re-sends while it waits) gets what
+//!   was published ahead of it again;
 //! - **realtime**: one message every `run.publish_period_s` of wall time.
 //!
 //! The `disturbance/trigger` service (std_srvs/srv/Trigger) plays the profile again from now:
-//! the profile's own `start_s` is then counted from the moment of the trigger.
+//! the profile's own `start_s` is then counted from the moment of the trigger (in lockstep,
+//! the periods already published ahead keep their values: a trigger shows at most
+//! `run.lookahead_s` of sim time later).
 
 use balancebot_msgs::AppliedDisturbance;
 use balancebot_msgs::builtin_interfaces::Time;
@@ -27,8 +33,14 @@ pub struct RunConfig {
     pub time_mode: TimeMode,
     /// Realtime publishing period, s.
     pub publish_period_s: f64,
-    /// Realtime: stop after this long, s (0 = until stopped).
+    /// Realtime: stop after this long, s (0 = until stopped). Lockstep: the run's length;
+    /// nothing is published ahead past it (0 = no end).
     pub duration_s: f64,
+    /// Lockstep: the plant's control period, s (the grid of the `clock` ticks).
+    pub control_period_s: f64,
+    /// Lockstep: how far ahead of the newest tick to publish, s of sim time (0 = answer each
+    /// tick only).
+    pub lookahead_s: f64,
 }
 
 impl Default for RunConfig {
@@ -37,6 +49,8 @@ impl Default for RunConfig {
             time_mode: TimeMode::Realtime,
             publish_period_s: 0.001,
             duration_s: 0.0,
+            control_period_s: 0.001,
+            lookahead_s: 0.05,
         }
     }
 }
@@ -44,7 +58,85 @@ impl Default for RunConfig {
 impl Validate for RunConfig {
     fn validate(&self) -> Result<(), ParamError> {
         params::require_positive("publish_period_s", self.publish_period_s)?;
-        params::require_non_negative("duration_s", self.duration_s)
+        params::require_non_negative("duration_s", self.duration_s)?;
+        params::require_positive("control_period_s", self.control_period_s)?;
+        params::require_non_negative("lookahead_s", self.lookahead_s)?;
+        if self.lookahead_s / self.control_period_s > MAX_LOOKAHEAD_PERIODS as f64 {
+            return Err(ParamError::new(
+                "lookahead_s",
+                format!(
+                    "{} s is more than {MAX_LOOKAHEAD_PERIODS} control periods of {} s (a plant keeps at most that many early disturbances)",
+                    self.lookahead_s, self.control_period_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The most periods a lockstep node publishes ahead (the topic contract's limit).
+pub const MAX_LOOKAHEAD_PERIODS: u64 = rosnode::topics::MAX_DISTURBANCE_LOOKAHEAD_PERIODS as u64;
+
+/// Which stamps a lockstep disturbance node publishes for each `clock` tick.
+///
+/// Stamps are `t_j = t_0 + j · period`, computed from the integer `j` as plant_sim computes its
+/// own, so they match the plant's ticks bit for bit. Ahead-publishing runs in batches: once
+/// less than half the lookahead is left, the next batch tops it up, so most ticks need nothing.
+#[derive(Clone, Debug)]
+pub struct LockstepSchedule {
+    period_s: f64,
+    lookahead_periods: u64,
+    /// Index of the last period of the run, when it has an end.
+    last_index: Option<u64>,
+    /// `t_0`: the first tick.
+    origin_s: Option<f64>,
+    /// Highest index published so far.
+    published_through: Option<u64>,
+    last_tick: Option<Time>,
+}
+
+impl LockstepSchedule {
+    pub fn new(run: &RunConfig) -> LockstepSchedule {
+        let periods = |seconds: f64| (seconds / run.control_period_s).round() as u64;
+        LockstepSchedule {
+            period_s: run.control_period_s,
+            lookahead_periods: periods(run.lookahead_s),
+            last_index: (run.duration_s > 0.0).then(|| periods(run.duration_s)),
+            origin_s: None,
+            published_through: None,
+            last_tick: None,
+        }
+    }
+
+    fn stamp(&self, origin_s: f64, index: u64) -> Time {
+        Time::from_secs_f64(origin_s + index as f64 * self.period_s).unwrap_or_default()
+    }
+
+    /// The stamps to publish, in order, now that `tick` arrived.
+    pub fn on_tick(&mut self, tick: Time) -> Vec<Time> {
+        let repeated = self.last_tick == Some(tick);
+        self.last_tick = Some(tick);
+        let origin_s = *self.origin_s.get_or_insert(tick.as_secs_f64());
+        let index = ((tick.as_secs_f64() - origin_s) / self.period_s).round();
+        if index < 0.0 || self.stamp(origin_s, index as u64) != tick {
+            // not on this node's grid (another control period): answer the tick alone
+            return vec![tick];
+        }
+        let index = index as u64;
+        let end = index + self.lookahead_periods;
+        let end = self.last_index.map_or(end, |last| end.min(last).max(index));
+        let covered = self.published_through.filter(|&through| through >= index);
+        let (first, last) = match covered {
+            // the plant re-sends while it waits: what it may have missed, again
+            Some(through) if repeated => (index, through),
+            Some(through) if through >= end || through - index >= self.lookahead_periods / 2 => {
+                return Vec::new();
+            }
+            Some(through) => (through + 1, end),
+            None => (index, end),
+        };
+        self.published_through = self.published_through.max(Some(last));
+        (first..=last).map(|j| self.stamp(origin_s, j)).collect()
     }
 }
 
@@ -127,6 +219,80 @@ mod tests {
         );
         assert!((m.value - 1.05).abs() < 1e-12 && m.body_force == m.value && m.voltage == 0.0);
         assert_eq!(m.header.stamp, time(1.0));
+    }
+
+    fn lockstep_run(lookahead_s: f64, duration_s: f64) -> RunConfig {
+        RunConfig {
+            time_mode: TimeMode::Lockstep,
+            lookahead_s,
+            duration_s,
+            ..RunConfig::default()
+        }
+    }
+
+    /// Plays ticks t_0 … t_n as plant_sim stamps them, through `schedule`.
+    fn play(schedule: &mut LockstepSchedule, ticks: u64) -> Vec<Vec<Time>> {
+        (0..=ticks)
+            .map(|k| schedule.on_tick(time(k as f64 * 0.001)))
+            .collect()
+    }
+
+    #[test]
+    fn without_lookahead_every_tick_is_answered_alone() {
+        let mut schedule = LockstepSchedule::new(&lockstep_run(0.0, 0.0));
+        for (k, published) in play(&mut schedule, 100).into_iter().enumerate() {
+            assert_eq!(published, [time(k as f64 * 0.001)]);
+        }
+        // a re-sent tick is answered again
+        assert_eq!(schedule.on_tick(time(0.1)), [time(0.1)]);
+    }
+
+    #[test]
+    fn ahead_publishing_covers_every_period_once_and_stops_at_the_end() {
+        let mut schedule = LockstepSchedule::new(&lockstep_run(0.05, 1.0));
+        let published = play(&mut schedule, 1000);
+        let stamps: Vec<Time> = published.iter().flatten().copied().collect();
+        // each of the run's 1001 stamps exactly once, in order, equal to the plant's own
+        let expected: Vec<Time> = (0..=1000).map(|k| time(k as f64 * 0.001)).collect();
+        assert_eq!(stamps, expected);
+        // in batches: most ticks publish nothing, none publishes its own stamp late
+        let batches = published.iter().filter(|p| !p.is_empty()).count();
+        assert!((35..=45).contains(&batches), "{batches} batches");
+        let mut published_so_far = 0;
+        for (k, batch) in published.iter().enumerate() {
+            published_so_far += batch.len();
+            assert!(
+                published_so_far > k,
+                "tick {k} was not covered when it came"
+            );
+        }
+    }
+
+    #[test]
+    fn a_repeated_tick_gets_what_was_published_ahead_again() {
+        let mut schedule = LockstepSchedule::new(&lockstep_run(0.01, 0.0));
+        let first = schedule.on_tick(time(0.0));
+        assert_eq!(first.len(), 11);
+        assert_eq!(schedule.on_tick(time(0.0)), first);
+    }
+
+    #[test]
+    fn a_tick_off_the_grid_is_answered_alone() {
+        // the plant runs at 200 Hz while this node was told 1 kHz... and then at an odd phase
+        let mut schedule = LockstepSchedule::new(&lockstep_run(0.01, 0.0));
+        assert_eq!(schedule.on_tick(time(0.0)).len(), 11);
+        assert_eq!(schedule.on_tick(time(0.0004)), [time(0.0004)]);
+        assert_eq!(schedule.on_tick(time(0.005)), Vec::<Time>::new());
+    }
+
+    #[test]
+    fn lookahead_is_validated() {
+        let mut run = lockstep_run(1.0, 0.0);
+        assert!(run.validate().is_err());
+        run.lookahead_s = -0.1;
+        assert!(run.validate().is_err());
+        run.lookahead_s = 0.25;
+        assert!(run.validate().is_ok());
     }
 
     #[test]

@@ -7,24 +7,57 @@ use balancebot_msgs::rosgraph_msgs::Clock;
 use balancebot_msgs::std_srvs::{Trigger, TriggerResponse};
 use clap::Parser;
 use disturbance::DisturbanceConfig;
-use disturbance_node::{Player, RunConfig, TimeMode};
+use disturbance_node::{LockstepSchedule, Player, RunConfig, TimeMode};
 use rosnode::{LogLevel, NodeSetup, RosArgs, RosNode, qos, topics};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-/// balancebot disturbance node.
-///
-/// Publishes `disturbance` (balancebot_msgs/msg/AppliedDisturbance, reliable): the profile of
-/// the `disturbance` parameters (profile, injection, amplitude, start_s, …; see the
-/// disturbance crate) at its injection point. With `run.time_mode: lockstep` it answers every
-/// `clock` tick (rosgraph_msgs/msg/Clock) with the value at that tick; with `realtime` it
-/// publishes every `run.publish_period_s`. The service `disturbance/trigger`
-/// (std_srvs/srv/Trigger) plays the profile again from now.
-///
-/// Parameters come from `--ros-args --params-file FILE -p KEY:=VALUE`; names can be remapped
-/// (`-r disturbance:=/other`, `-r __ns:=/robot1`).
+const ABOUT: &str = "balancebot's disturbance node: plays a disturbance profile (e.g. the \
+paper's impulse) at its injection point, on schedule and on demand";
+
+const HELP: &str = "\
+TIME MODES (run.time_mode)
+  lockstep   follows `clock`: publishes one disturbance for every control period t_k
+             (stamped t_k, the profile's value at t_k), up to run.lookahead_s ahead of the
+             newest tick, in batches, so that the plant seldom waits for this node. A tick
+             off the run.control_period_s grid is answered alone; a repeated tick (the
+             plant re-sends while it waits) gets what was published ahead of it again.
+  realtime   (default) one disturbance every run.publish_period_s of wall time, stamped
+             with the wall clock; the profile's time runs from the node's start.
+
+TOPICS (relative names, remappable with -r)
+  sub  clock        rosgraph_msgs/msg/Clock                 lockstep only, reliable
+  pub  disturbance  balancebot_msgs/msg/AppliedDisturbance  reliable, keep-last 510
+
+SERVICES
+  disturbance/trigger  std_srvs/srv/Trigger  plays the profile again from now (lockstep:
+                       periods already published ahead keep their values, so the trigger
+                       shows at most run.lookahead_s of sim time later)
+
+PARAMETERS (node `disturbance`)
+  profile               none | pulse | step | ramp | pulse-train | random-pushes (default
+                        none: zero throughout)
+  injection             body-force (N) | pitch-torque (N·m) | voltage (V) |
+                        position-offset (m) (default body-force)
+  amplitude, start_s, duration_s, …   the profile's keys (the disturbance library's
+                        DisturbanceConfig); a key the profile does not read is an error.
+                        The paper impulse: profile pulse, amplitude 1.05, start_s 1.0,
+                        duration_s 0.2 (config/scenarios/paper-impulse.yaml)
+  run.time_mode         lockstep | realtime (default realtime)
+  run.publish_period_s  realtime period, s (default 0.001)
+  run.duration_s        realtime: stop after this long; lockstep: the run's length, nothing
+                        is published ahead past it (default 0 = no end)
+  run.control_period_s  lockstep: the plant's control period, s (default 0.001)
+  run.lookahead_s       lockstep: how far ahead to publish, s of sim time (default 0.05,
+                        at most 250 periods; 0 = answer each tick only)
+
+SIGINT/SIGTERM stop the node cleanly (exit 0).
+
+USAGE
+  disturbance [--ros-args [-r from:=to] [-p name:=value] [--params-file FILE] …]";
+
 #[derive(Parser)]
-#[command(name = "disturbance", version)]
+#[command(name = "disturbance", version, about = ABOUT, long_about = None, after_help = HELP)]
 struct Options {}
 
 const NODE: &str = "disturbance";
@@ -45,7 +78,7 @@ fn run() -> Result<(), String> {
     let run: RunConfig = node.read_params("run").map_err(|e| e.to_string())?;
     let mut player = Player::new(config).map_err(|e| format!("disturbance: {e}"))?;
     let publisher = node
-        .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
+        .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::disturbance())
         .map_err(|e| e.to_string())?;
     let trigger = node
         .server::<Trigger>(topics::TRIGGER_DISTURBANCE)
@@ -81,13 +114,16 @@ fn run() -> Result<(), String> {
     match clock {
         Some(clock) => {
             let mut last_tick = Time::default();
+            let mut schedule = LockstepSchedule::new(&run);
             while !stop.is_set() {
                 match rosnode::receive(&clock, Duration::from_millis(50)) {
                     Ok(Some(tick)) => {
                         last_tick = tick.clock;
                         answer_triggers(&mut player, last_tick);
-                        if publisher.publish(player.message_at(tick.clock)).is_err() {
-                            node.log(LogLevel::Warn, "publishing the disturbance failed");
+                        for stamp in schedule.on_tick(tick.clock) {
+                            if publisher.publish(player.message_at(stamp)).is_err() {
+                                node.log(LogLevel::Warn, "publishing the disturbance failed");
+                            }
                         }
                     }
                     Ok(None) => answer_triggers(&mut player, last_tick),

@@ -168,7 +168,7 @@ impl Bridge {
             joint_states: node.publisher(JOINT_STATES, qos::sensor_data())?,
             status: node.publisher(STATUS_TOPIC, qos::status())?,
             commands: node.subscription(VOLTAGE_COMMAND, qos::reliable())?,
-            disturbances: node.subscription(DISTURBANCE, qos::reliable())?,
+            disturbances: node.subscription(DISTURBANCE, qos::disturbance())?,
             arm: node.server::<Trigger>(ARM_SERVICE)?,
             disarm: node.server::<Trigger>(DISARM_SERVICE)?,
         };

@@ -15,6 +15,7 @@ use plant_sim::simulator::{Simulator, StepReport};
 use plant_sim::{PlantInput, State};
 use rosnode::topics::{DISTURBANCE, LOCKSTEP_RESEND, VOLTAGE_COMMAND};
 use rosnode::{LogLevel, Waiter};
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 /// What became of an offered command or disturbance.
@@ -24,6 +25,9 @@ pub enum Offer {
     Accepted,
     /// Stamped `t_k`, but the period already has one (a re-sent answer): ignored.
     Repeated,
+    /// A disturbance stamped after `t_k` (the disturbance node publishes ahead): kept for the
+    /// period it is stamped with.
+    Early,
     /// Not stamped `t_k` (an answer to an earlier re-sent state, or a stranger): ignored.
     WrongStamp,
     /// A disturbance stamped `t_k` with a non-finite field: counts as arrived, adds nothing.
@@ -41,7 +45,14 @@ pub struct IgnoredCounts {
     pub disturbances_repeated: u64,
     pub disturbances_non_finite: u64,
     pub disturbances_not_waited_for: u64,
+    /// Early disturbances beyond [`MAX_EARLY_DISTURBANCES`] ahead: dropped (the period asks
+    /// for its own again when it comes).
+    pub disturbances_too_early: u64,
 }
+
+/// How many disturbances stamped after the open period a plant keeps: twice what a
+/// disturbance node may publish ahead.
+pub const MAX_EARLY_DISTURBANCES: usize = 2 * rosnode::topics::MAX_DISTURBANCE_LOOKAHEAD_PERIODS;
 
 /// One closed period: its trajectory row, and what the plant did (`None` for the last row,
 /// which is not integrated).
@@ -61,6 +72,8 @@ pub struct LockstepBook {
     k: usize,
     command: Option<VoltageCommand>,
     disturbance: Option<AppliedDisturbance>,
+    /// Disturbances stamped after `t_k`, by stamp: the first one for each stamp.
+    early_disturbances: BTreeMap<Time, AppliedDisturbance>,
     ignored: IgnoredCounts,
 }
 
@@ -75,6 +88,7 @@ impl LockstepBook {
             k: 0,
             command: None,
             disturbance: None,
+            early_disturbances: BTreeMap::new(),
             ignored: IgnoredCounts::default(),
         }
     }
@@ -121,10 +135,22 @@ impl LockstepBook {
     }
 
     pub fn offer_disturbance(&mut self, disturbance: AppliedDisturbance) -> Offer {
+        let stamp = disturbance.header.stamp;
         if !self.wait_for_disturbance {
             self.ignored.disturbances_not_waited_for += 1;
             Offer::NotWaitedFor
-        } else if disturbance.header.stamp != self.stamp() {
+        } else if stamp > self.stamp() && !self.finished() {
+            if self.early_disturbances.contains_key(&stamp) {
+                self.ignored.disturbances_repeated += 1;
+                Offer::Repeated
+            } else if self.early_disturbances.len() >= MAX_EARLY_DISTURBANCES {
+                self.ignored.disturbances_too_early += 1;
+                Offer::WrongStamp
+            } else {
+                self.early_disturbances.insert(stamp, disturbance);
+                Offer::Early
+            }
+        } else if stamp != self.stamp() {
             self.ignored.disturbances_wrong_stamp += 1;
             Offer::WrongStamp
         } else if self.disturbance.is_some() {
@@ -198,7 +224,23 @@ impl LockstepBook {
             report = Some(step);
         }
         self.k += 1;
+        self.take_early_disturbance();
         Some(ClosedPeriod { sample, report })
+    }
+}
+
+impl LockstepBook {
+    /// Moves the early disturbance stamped with the newly opened period (if one came) into it;
+    /// early ones stamped between periods (another period grid) can never match: dropped.
+    fn take_early_disturbance(&mut self) {
+        let stamp = self.stamp();
+        let later = self.early_disturbances.split_off(&stamp);
+        let skipped = std::mem::replace(&mut self.early_disturbances, later).len() as u64;
+        self.ignored.disturbances_wrong_stamp += skipped;
+        if let Some(disturbance) = self.early_disturbances.remove(&stamp) {
+            // offered again now that it is on time: the finite check and counts apply as usual
+            self.offer_disturbance(disturbance);
+        }
     }
 }
 
@@ -370,7 +412,7 @@ pub fn run(
         None => "never connected".to_string(),
     };
     let summary = format!(
-        "plant_sim lockstep: {periods_done} periods ({sim_s} s sim time) in {wall_s:.3} s wall ({connection}), overall real-time factor {:.3}; ignored commands: {} wrong stamp, {} repeated; ignored disturbances: {} wrong stamp, {} repeated, {} non-finite, {} not waited for{}",
+        "plant_sim lockstep: {periods_done} periods ({sim_s} s sim time) in {wall_s:.3} s wall ({connection}), overall real-time factor {:.3}; ignored commands: {} wrong stamp, {} repeated; ignored disturbances: {} wrong stamp, {} repeated, {} non-finite, {} not waited for, {} too far ahead{}",
         sim_s / wall_s,
         ignored.commands_wrong_stamp,
         ignored.commands_repeated,
@@ -378,6 +420,7 @@ pub fn run(
         ignored.disturbances_repeated,
         ignored.disturbances_non_finite,
         ignored.disturbances_not_waited_for,
+        ignored.disturbances_too_early,
         if book.finished() {
             ""
         } else {
@@ -439,6 +482,71 @@ mod tests {
             (ignored.commands_wrong_stamp, ignored.commands_repeated),
             (2, 1)
         );
+    }
+
+    #[test]
+    fn disturbances_published_ahead_wait_for_their_own_period() {
+        let mut sim = simulator();
+        let mut book = LockstepBook::new(0.0, 0.001, 4, true);
+        assert_eq!(
+            book.offer_disturbance(disturbance(0.0, 1.0)),
+            Offer::Accepted
+        );
+        assert_eq!(
+            book.offer_disturbance(disturbance(0.001, 2.0)),
+            Offer::Early
+        );
+        assert_eq!(
+            book.offer_disturbance(disturbance(0.001, 9.0)),
+            Offer::Repeated
+        );
+        // off the period grid: kept for now, dropped once the period after it opens
+        assert_eq!(
+            book.offer_disturbance(disturbance(0.0015, 7.0)),
+            Offer::Early
+        );
+        assert_eq!(
+            book.offer_disturbance(disturbance(0.002, f64::NAN)),
+            Offer::Early
+        );
+        book.offer_command(command(0.0, 0.0));
+        let first = book.close_period(&mut sim).unwrap();
+        assert_eq!(first.report.unwrap().applied_input.body_force_n, 1.0);
+        // period 1 already has its disturbance: only the command is missing
+        assert_eq!(book.missing(), ["voltage_command"]);
+        book.offer_command(command(0.001, 0.0));
+        let second = book.close_period(&mut sim).unwrap();
+        assert_eq!(second.report.unwrap().applied_input.body_force_n, 2.0);
+        // the non-finite one counts as arrived (and adds nothing) in its own period
+        assert_eq!(book.missing(), ["voltage_command"]);
+        book.offer_command(command(0.002, 0.0));
+        let third = book.close_period(&mut sim).unwrap();
+        assert_eq!(third.report.unwrap().applied_input.body_force_n, 0.0);
+        assert_eq!(book.missing(), ["voltage_command", "disturbance"]);
+        let ignored = book.ignored();
+        assert_eq!(
+            (
+                ignored.disturbances_repeated,
+                ignored.disturbances_wrong_stamp,
+                ignored.disturbances_non_finite
+            ),
+            (1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn a_plant_keeps_a_bounded_number_of_early_disturbances() {
+        let mut book = LockstepBook::new(0.0, 0.001, 10_000, true);
+        for k in 1..=MAX_EARLY_DISTURBANCES + 3 {
+            let offer = book.offer_disturbance(disturbance(k as f64 * 0.001, 1.0));
+            let expected = if k <= MAX_EARLY_DISTURBANCES {
+                Offer::Early
+            } else {
+                Offer::WrongStamp
+            };
+            assert_eq!(offer, expected, "disturbance {k}");
+        }
+        assert_eq!(book.ignored().disturbances_too_early, 3);
     }
 
     #[test]

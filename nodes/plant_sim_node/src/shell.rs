@@ -63,7 +63,7 @@ impl Shell {
             imu: node.publisher(IMU, qos::sensor_data())?,
             joint_states: node.publisher(JOINT_STATES, qos::sensor_data())?,
             commands: node.subscription(VOLTAGE_COMMAND, qos::reliable())?,
-            disturbances: node.subscription(DISTURBANCE, qos::reliable())?,
+            disturbances: node.subscription(DISTURBANCE, qos::disturbance())?,
             node,
             constants,
             ready_printed: false,

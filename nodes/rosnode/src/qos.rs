@@ -33,6 +33,14 @@ pub fn clock_subscription() -> QosProfile {
     sensor_data().history(History::KeepLast { depth: 1 })
 }
 
+/// `disturbance`: [`reliable`], but deep enough on both sides for a lockstep disturbance node's
+/// batch published ahead ([`crate::topics::MAX_DISTURBANCE_LOOKAHEAD_PERIODS`]): a keep-last-10
+/// reader cache would evict most of a batch before the plant takes it.
+pub fn disturbance() -> QosProfile {
+    let depth = 2 * crate::topics::MAX_DISTURBANCE_LOOKAHEAD_PERIODS + 10;
+    reliable().history(History::KeepLast { depth })
+}
+
 /// Controller status: reliable, keep-last 10, like [`reliable`]; a separate name so that it
 /// can change (e.g. to best-effort at high rates) without touching the control loop topics.
 pub fn status() -> QosProfile {

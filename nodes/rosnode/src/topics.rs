@@ -7,7 +7,7 @@
 //! | `imu` | `sensor_msgs/msg/Imu` | [`qos::sensor_data`] | plant_sim / hw_bridge → anyone |
 //! | `joint_states` | `sensor_msgs/msg/JointState` | [`qos::sensor_data`] | plant_sim / hw_bridge → anyone |
 //! | `voltage_command` | `balancebot_msgs/msg/VoltageCommand` | [`qos::reliable`] | controller → plant_sim / hw_bridge |
-//! | `disturbance` | `balancebot_msgs/msg/AppliedDisturbance` | [`qos::reliable`] | disturbance → plant_sim (and the controller, for a position offset) |
+//! | `disturbance` | `balancebot_msgs/msg/AppliedDisturbance` | [`qos::disturbance`] | disturbance → plant_sim (and the controller, for a position offset) |
 //! | `controller/status` | `balancebot_msgs/msg/ControllerStatus` | [`qos::status`] | controller → anyone |
 //! | `hw_bridge/status` | `balancebot_msgs/msg/BridgeStatus` | [`qos::status`] | hw_bridge → anyone |
 //! | service `controller/set_strategy` | `balancebot_msgs/srv/SetStrategy` | services | → controller |
@@ -23,10 +23,12 @@
 //! 2. the controller answers each new `state` stamp with one `voltage_command` carrying the same
 //!    stamp (a repeated stamp gets the cached answer, so a re-sent state never advances the
 //!    controller's internal state twice);
-//! 3. the disturbance node answers each `clock` tick with one `disturbance` stamped `t_k` (the
-//!    profile's value at `t_k`);
+//! 3. the disturbance node publishes one `disturbance` stamped `t_k` (the profile's value at
+//!    `t_k`) for every period, following `clock`: at the latest in answer to tick `t_k`, usually
+//!    in batches up to `run.lookahead_s` ahead (at most [`MAX_DISTURBANCE_LOOKAHEAD_PERIODS`]),
+//!    so that the plant seldom waits for it;
 //! 4. plant_sim waits for the command stamped `t_k` (and, when told a disturbance node runs,
-//!    for the disturbance stamped `t_k`), holds both over `[t_k, t_k + period)`, integrates, and
+//!    for the disturbance stamped `t_k`, which may have come early), holds both over `[t_k, t_k + period)`, integrates, and
 //!    goes on with `t_{k+1}`. While it waits it re-sends `clock` and `state` every
 //!    [`LOCKSTEP_RESEND`], because samples written before discovery completes are lost.
 //!
@@ -67,6 +69,10 @@ pub const ARM_BRIDGE: &str = "hw_bridge/arm";
 pub const DISARM_BRIDGE: &str = "hw_bridge/disarm";
 pub const SET_STRATEGY: &str = "controller/set_strategy";
 pub const TRIGGER_DISTURBANCE: &str = "disturbance/trigger";
+
+/// The most control periods a lockstep disturbance node publishes ahead of the newest tick; a
+/// plant keeps up to twice as many early disturbances.
+pub const MAX_DISTURBANCE_LOOKAHEAD_PERIODS: usize = 250;
 
 /// How often a lockstep plant re-sends its current clock and state while it waits.
 pub const LOCKSTEP_RESEND: Duration = Duration::from_millis(100);

@@ -23,8 +23,11 @@
 //!    plant's missed deadlines from its summary line.
 //! 5. **lockstep** (unless `--no-lockstep`): `balancebot run --time lockstep` on the 10 s
 //!    paper scenario at 1 kHz and at 200 Hz, with `--no-record` (the loop alone) and with the
-//!    recorder (the default of `balancebot run`); periods/s and real-time factor from the
-//!    plant's summary line, against the raw round trip of step 1.
+//!    recorder (the default of `balancebot run`), and at 1 kHz with the disturbance node
+//!    answering tick by tick (`disturbance.run.lookahead_s:=0.0`, how it worked before it
+//!    published ahead); `--lockstep-runs` runs of each, round-robin, median reported;
+//!    periods/s and real-time factor from the plant's summary line, against the raw round
+//!    trip of step 1.
 //!
 //! The JSON ends with **goals**: the three checks computed from the rows above.
 //!
@@ -93,6 +96,9 @@ enum Mode {
         /// Where `balancebot run` puts its run folders.
         #[arg(long, default_value = "/tmp/rosnode_loop_bench")]
         run_dir: PathBuf,
+        /// Runs of each lockstep variant, round-robin; each variant reports its median.
+        #[arg(long, default_value_t = 3)]
+        lockstep_runs: usize,
     },
 }
 
@@ -107,6 +113,7 @@ fn main() -> ExitCode {
             no_lockstep,
             parts,
             run_dir,
+            lockstep_runs,
         } => {
             let bin_dir = bin_dir.unwrap_or_else(|| {
                 std::env::current_exe()
@@ -119,7 +126,7 @@ fn main() -> ExitCode {
                 .into_iter()
                 .filter(|part| !(no_lockstep && part == "lockstep"))
                 .collect();
-            run(seconds, period_s, &bin_dir, &parts, &run_dir)
+            run(seconds, period_s, &bin_dir, &parts, &run_dir, lockstep_runs)
         }
     };
     match result {
@@ -468,6 +475,7 @@ fn run(
     bin_dir: &Path,
     parts: &[String],
     run_dir: &Path,
+    lockstep_runs: usize,
 ) -> Result<(), String> {
     let want = |part: &str| parts.iter().any(|p| p == part);
     let period = Duration::from_secs_f64(period_s);
@@ -637,72 +645,49 @@ fn run(
     // 5. lockstep over DDS
     if want("lockstep") {
         let balancebot = bin_dir.join("balancebot");
-        let mut runs = serde_json::Map::new();
         // With the recorder (what `balancebot run` does by default) and without it (the loop
-        // alone: the recorder is a fourth process taking every sample on the same cores).
-        let at_200_hz = Some("controller.control_period_s:=0.005");
-        for (name, extra, record) in [
-            ("1kHz", None, false),
-            ("200Hz", at_200_hz, false),
-            ("1kHz_recorded", None, true),
-            ("200Hz_recorded", at_200_hz, true),
-        ] {
-            eprintln!("lockstep: balancebot run --time lockstep (paper scenario, {name}) ...");
-            let dir = run_dir.join(format!("{}-{name}", std::process::id()));
-            let mut args: Vec<String> = [
-                "run",
-                "--time",
-                "lockstep",
-                "--controller",
-                "lqr",
-                "--discovery-timeout-s",
-                "60",
-                "--format",
-                "json",
-            ]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-            args.push("--run-dir".into());
-            args.push(dir.display().to_string());
-            if let Some(extra) = extra {
-                args.push("--param".into());
-                args.push(extra.into());
+        // alone: the recorder is a fourth process taking every sample on the same cores);
+        // and, side by side, the disturbance node answering each tick only (before it
+        // published ahead).
+        let at_200_hz = "controller.control_period_s:=0.005";
+        let tick_by_tick = "disturbance.run.lookahead_s:=0.0";
+        let variants: [(&str, &[&str], bool); 5] = [
+            ("1kHz", &[], false),
+            ("200Hz", &[at_200_hz], false),
+            ("1kHz_recorded", &[], true),
+            ("200Hz_recorded", &[at_200_hz], true),
+            ("1kHz_tick_by_tick_disturbance", &[tick_by_tick], false),
+        ];
+        let mut measured: Vec<Vec<serde_json::Value>> = vec![Vec::new(); variants.len()];
+        for run_index in 0..lockstep_runs.max(1) {
+            for (variant, (name, extra, record)) in variants.iter().enumerate() {
+                eprintln!(
+                    "lockstep: balancebot run --time lockstep (paper scenario, {name}), run {} ...",
+                    run_index + 1
+                );
+                let dir = run_dir.join(format!("{}-{name}-{run_index}", std::process::id()));
+                let entry = lockstep_run(&balancebot, &dir, extra, *record)?;
+                eprintln!("  {entry}");
+                measured[variant].push(entry);
             }
-            if !record {
-                args.push("--no-record".into());
-            }
-            let out = Command::new(&balancebot)
-                .args(&args)
-                .output()
-                .map_err(|e| format!("balancebot: {e}"))?;
-            let stderr = String::from_utf8_lossy(&out.stderr);
-            let summary = stderr
-                .lines()
-                .find(|l| l.contains("plant_sim lockstep:"))
-                .unwrap_or("")
-                .to_string();
-            let per_s = summary
-                .split("then ")
-                .nth(1)
-                .and_then(|r| r.split(" periods/s").next())
-                .and_then(|v| v.trim().parse::<f64>().ok());
-            let rtf = number_after(&summary, "periods/s, real-time factor ");
-            let overall_rtf = number_after(&summary, "overall real-time factor ");
-            let entry = json!({
-                "ok": out.status.success(),
-                "args": args.join(" "),
-                "periods_per_s": per_s,
-                "wall_us_per_period": per_s.map(|p| round(1e6 / p, 1)),
-                "real_time_factor": rtf,
-                "overall_real_time_factor_with_discovery": overall_rtf,
-                "summary": summary,
-            });
-            eprintln!("  {entry}");
-            if !out.status.success() {
-                eprintln!("{stderr}");
-            }
-            runs.insert(name.into(), entry);
+        }
+        let mut runs = serde_json::Map::new();
+        for ((name, _, _), entries) in variants.iter().zip(measured) {
+            let mut per_s: Vec<f64> = entries
+                .iter()
+                .filter_map(|e| e["periods_per_s"].as_f64())
+                .collect();
+            per_s.sort_by(f64::total_cmp);
+            let median = (!per_s.is_empty()).then(|| per_s[per_s.len() / 2]);
+            runs.insert(
+                name.to_string(),
+                json!({
+                    "ok": entries.iter().all(|e| e["ok"] == true),
+                    "periods_per_s_median": median,
+                    "wall_us_per_period": median.map(|p| round(1e6 / p, 1)),
+                    "runs": entries,
+                }),
+            );
         }
         report.insert("lockstep".into(), serde_json::Value::Object(runs));
     }
@@ -714,6 +699,66 @@ fn run(
         serde_json::to_string_pretty(&serde_json::Value::Object(report)).unwrap()
     );
     Ok(())
+}
+
+/// One `balancebot run --time lockstep` of the paper scenario with LQR: its speed, from
+/// plant_sim's summary line.
+fn lockstep_run(
+    balancebot: &Path,
+    dir: &Path,
+    extra: &[&str],
+    record: bool,
+) -> Result<serde_json::Value, String> {
+    let mut args: Vec<String> = [
+        "run",
+        "--time",
+        "lockstep",
+        "--controller",
+        "lqr",
+        "--discovery-timeout-s",
+        "60",
+        "--format",
+        "json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.push("--run-dir".into());
+    args.push(dir.display().to_string());
+    for param in extra {
+        args.push("--param".into());
+        args.push(param.to_string());
+    }
+    if !record {
+        args.push("--no-record".into());
+    }
+    let out = Command::new(balancebot)
+        .args(&args)
+        .output()
+        .map_err(|e| format!("balancebot: {e}"))?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let summary = stderr
+        .lines()
+        .find(|l| l.contains("plant_sim lockstep:"))
+        .unwrap_or("")
+        .to_string();
+    let per_s = summary
+        .split("then ")
+        .nth(1)
+        .and_then(|r| r.split(" periods/s").next())
+        .and_then(|v| v.trim().parse::<f64>().ok());
+    if !out.status.success() {
+        eprintln!("{stderr}");
+    }
+    Ok(json!({
+        "ok": out.status.success(),
+        "args": args.join(" "),
+        "periods_per_s": per_s,
+        "wall_us_per_period": per_s.map(|p| round(1e6 / p, 1)),
+        "real_time_factor": number_after(&summary, "periods/s, real-time factor "),
+        "overall_real_time_factor_with_discovery": number_after(&summary, "overall real-time factor "),
+        "summary": summary,
+    }))
 }
 
 /// The number that follows `label` in `text`, if any.
@@ -771,7 +816,8 @@ fn goals(report: &serde_json::Map<String, serde_json::Value>) -> serde_json::Val
                 && missed == Some(0.0),
         },
         "b_lockstep": {"1kHz": lockstep("1kHz"), "200Hz": lockstep("200Hz"),
-                       "1kHz_recorded": lockstep("1kHz_recorded"), "200Hz_recorded": lockstep("200Hz_recorded")},
+                       "1kHz_recorded": lockstep("1kHz_recorded"), "200Hz_recorded": lockstep("200Hz_recorded"),
+                       "1kHz_tick_by_tick_disturbance": lockstep("1kHz_tick_by_tick_disturbance")},
         "c_usage": {"plant_sim": node_usage("plant_sim"), "controller": node_usage("controller")},
     })
 }
