@@ -488,27 +488,19 @@ mod tests {
     fn disturbances_published_ahead_wait_for_their_own_period() {
         let mut sim = simulator();
         let mut book = LockstepBook::new(0.0, 0.001, 4, true);
-        assert_eq!(
-            book.offer_disturbance(disturbance(0.0, 1.0)),
-            Offer::Accepted
-        );
-        assert_eq!(
-            book.offer_disturbance(disturbance(0.001, 2.0)),
-            Offer::Early
-        );
-        assert_eq!(
-            book.offer_disturbance(disturbance(0.001, 9.0)),
-            Offer::Repeated
-        );
-        // off the period grid: kept for now, dropped once the period after it opens
-        assert_eq!(
-            book.offer_disturbance(disturbance(0.0015, 7.0)),
-            Offer::Early
-        );
-        assert_eq!(
-            book.offer_disturbance(disturbance(0.002, f64::NAN)),
-            Offer::Early
-        );
+        // (stamp, force) in arrival order, and what the book makes of each; 0.0015 s is off
+        // the period grid: kept for now, dropped once the period after it opens
+        let offers = [
+            (0.0, 1.0, Offer::Accepted),
+            (0.001, 2.0, Offer::Early),
+            (0.001, 9.0, Offer::Repeated),
+            (0.0015, 7.0, Offer::Early),
+            (0.002, f64::NAN, Offer::Early),
+        ];
+        for (time_s, force_n, expected) in offers {
+            let offer = book.offer_disturbance(disturbance(time_s, force_n));
+            assert_eq!(offer, expected, "disturbance stamped {time_s} s");
+        }
         book.offer_command(command(0.0, 0.0));
         let first = book.close_period(&mut sim).unwrap();
         assert_eq!(first.report.unwrap().applied_input.body_force_n, 1.0);
