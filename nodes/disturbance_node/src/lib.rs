@@ -65,7 +65,7 @@ impl Validate for RunConfig {
             return Err(ParamError::new(
                 "lookahead_s",
                 format!(
-                    "{} s is more than {MAX_LOOKAHEAD_PERIODS} control periods of {} s (a plant keeps at most that many early disturbances)",
+                    "{} s is more than {MAX_LOOKAHEAD_PERIODS} control periods of {} s, the most a plant's lockstep contract allows ahead",
                     self.lookahead_s, self.control_period_s
                 ),
             ));

@@ -28,7 +28,8 @@ pub enum Offer {
     /// A disturbance stamped after `t_k` (the disturbance node publishes ahead): kept for the
     /// period it is stamped with.
     Early,
-    /// Not stamped `t_k` (an answer to an earlier re-sent state, or a stranger): ignored.
+    /// Not stamped `t_k` (an answer to an earlier re-sent state, or a stranger), or an early
+    /// disturbance beyond [`MAX_EARLY_DISTURBANCES`]: ignored.
     WrongStamp,
     /// A disturbance stamped `t_k` with a non-finite field: counts as arrived, adds nothing.
     NonFinite,
@@ -227,9 +228,7 @@ impl LockstepBook {
         self.take_early_disturbance();
         Some(ClosedPeriod { sample, report })
     }
-}
 
-impl LockstepBook {
     /// Moves the early disturbance stamped with the newly opened period (if one came) into it;
     /// early ones stamped between periods (another period grid) can never match: dropped.
     fn take_early_disturbance(&mut self) {
