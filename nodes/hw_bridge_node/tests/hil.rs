@@ -79,6 +79,21 @@ fn emulator(dir: &Path, tag: &str, link: &Path, extra: &[&str]) -> NodeProcess {
     proc
 }
 
+/// The emulated robot tilted `initial_tilt_rad` on a pty linked at `dir/tty`, writing its true
+/// state to `dir/truth.csv`: (link, truth CSV, emulator).
+fn emulated_robot(dir: &Path, initial_tilt_rad: &str) -> (PathBuf, PathBuf, NodeProcess) {
+    let link = dir.join("tty");
+    let truth = dir.join("truth.csv");
+    let args = [
+        "--initial-tilt-rad",
+        initial_tilt_rad,
+        "--truth-csv",
+        truth.to_str().unwrap(),
+    ];
+    let emulator = emulator(dir, "emulator", &link, &args);
+    (link, truth, emulator)
+}
+
 fn bridge(dir: &Path, domain: u16, link: &Path, extra: &[&str]) -> NodeProcess {
     let mut args = strings(&["--ros-args", "-p"]);
     args.push(format!("port:={}", link.display()));
@@ -316,21 +331,9 @@ fn lqr_balances_the_emulated_robot_through_the_bridge() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let domain = 150;
-    let link = dir.path().join("tty");
-    let truth = dir.path().join("truth.csv");
+    let (link, truth, mut emu) = emulated_robot(dir.path(), "0.05");
     let estimate = dir.path().join("estimate.csv");
     let pusher = Pusher::new(domain);
-    let mut emu = emulator(
-        dir.path(),
-        "emulator",
-        &link,
-        &[
-            "--initial-tilt-rad",
-            "0.05",
-            "--truth-csv",
-            truth.to_str().unwrap(),
-        ],
-    );
     let mut hw = bridge(
         dir.path(),
         domain,
@@ -567,20 +570,8 @@ fn killing_the_controller_zeroes_the_motors_within_the_command_watchdog() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let domain = 152;
-    let link = dir.path().join("tty");
-    let truth = dir.path().join("truth.csv");
+    let (link, truth, mut emu) = emulated_robot(dir.path(), "0.03");
     let watcher = Watcher::new(domain);
-    let mut emu = emulator(
-        dir.path(),
-        "emulator",
-        &link,
-        &[
-            "--initial-tilt-rad",
-            "0.03",
-            "--truth-csv",
-            truth.to_str().unwrap(),
-        ],
-    );
     let mut hw = bridge(dir.path(), domain, &link, &["arm_on_start:=true"]);
     let mut ctl = controller(dir.path(), domain);
     hw.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
@@ -637,20 +628,8 @@ fn tilting_past_the_cutoff_disarms() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let domain = 153;
-    let link = dir.path().join("tty");
-    let truth = dir.path().join("truth.csv");
+    let (link, truth, mut emu) = emulated_robot(dir.path(), "0.1");
     let watcher = Watcher::new(domain);
-    let mut emu = emulator(
-        dir.path(),
-        "emulator",
-        &link,
-        &[
-            "--initial-tilt-rad",
-            "0.1",
-            "--truth-csv",
-            truth.to_str().unwrap(),
-        ],
-    );
     // 1 V cannot hold 0.1 rad: the robot falls under a controller that keeps trying.
     let mut hw = bridge(
         dir.path(),
