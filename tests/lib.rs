@@ -1,9 +1,14 @@
-//! Helpers the end-to-end tests share: where the release binaries are, and node commands that
-//! keep DDS on loopback. The tests themselves live in `tests/tests/*.rs`; the Python interop
+//! Helpers the end-to-end tests share: where the release binaries are, node commands that
+//! keep DDS on loopback, a test peer node and a disturbance pusher. The tests themselves live in `tests/tests/*.rs`; the Python interop
 //! checks in `tests/python/`.
 
+use balancebot_msgs::AppliedDisturbance;
+use rosnode::{DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 /// The folder of the release binaries the tests start as processes: `BALANCEBOT_BIN_DIR`, else
 /// `$CARGO_TARGET_DIR/release`, else the workspace's `target/release`.
@@ -170,5 +175,83 @@ impl Drop for NodeProcess {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+/// A ROS node of the test itself on `domain`, discovery on loopback only.
+pub fn peer(name: &str, domain: u16) -> RosNode {
+    let setup = NodeSetup {
+        name: name.to_string(),
+        namespace: "/".to_string(),
+        dds: DdsConfig::localhost(domain),
+        service_framing: ServiceFraming::Enhanced,
+        parameters: params::ParameterSet::new(),
+    };
+    RosNode::new(setup, &RosArgs::default()).expect("test peer node")
+}
+
+/// A body force on `disturbance`, every 5 ms from [`Pusher::start`] on, as a realtime
+/// disturbance node publishes it: `force_n(t)` at `t` s after the start, until it says `None`
+/// or the pusher is dropped.
+pub struct Pusher {
+    go: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Pusher {
+    /// Creates the peer `name` now (discovery runs while the nodes start), idle.
+    pub fn new(
+        domain: u16,
+        name: &str,
+        profile: &str,
+        force_n: impl Fn(f64) -> Option<f64> + Send + 'static,
+    ) -> Pusher {
+        let go = Arc::new(AtomicBool::new(false));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (go_t, stop_t) = (Arc::clone(&go), Arc::clone(&stop));
+        let (name, profile) = (name.to_string(), profile.to_string());
+        let thread = std::thread::spawn(move || {
+            let mut node = peer(&name, domain);
+            let publisher = node
+                .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
+                .unwrap();
+            let mut started = None;
+            while !stop_t.load(Ordering::Relaxed) {
+                if go_t.load(Ordering::Relaxed) {
+                    let t_s = started
+                        .get_or_insert_with(Instant::now)
+                        .elapsed()
+                        .as_secs_f64();
+                    let Some(force) = force_n(t_s) else { break };
+                    let _ = publisher.publish(AppliedDisturbance {
+                        profile: profile.clone(),
+                        injection: "body-force".into(),
+                        value: force,
+                        body_force: force,
+                        ..AppliedDisturbance::default()
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        Pusher {
+            go,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn start(&self) {
+        self.go.store(true, Ordering::Relaxed);
+    }
+}
+
+impl Drop for Pusher {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
     }
 }

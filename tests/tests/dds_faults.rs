@@ -3,7 +3,7 @@
 //! 1. the controller is SIGKILLed: the plant's watchdog zeroes the voltage within
 //!    `run.command_timeout_s` (+ one period) of the last command, and says so on stderr;
 //! 2. PD → LQR → SMC → FLC switched through `controller/set_strategy` in one run, under a
-//!    sinusoidal push (see [`Pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
+//!    sinusoidal push (see [`sinusoidal_pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
 //!    the law's own step, measured away from the switches);
 //! 3. a peer publishes non-finite voltage commands: the plant rejects them, logs it, and its
 //!    state stays finite while the loop goes on;
@@ -18,16 +18,14 @@
 //! Needs the release binaries: `cargo build --release --workspace --bins`
 //! (`BALANCEBOT_BIN_DIR` overrides where they are looked for).
 
-use balancebot_e2e::NodeProcess;
+use balancebot_e2e::{NodeProcess, Pusher, peer};
 use balancebot_msgs::{
-    AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
-    StateEstimate, VoltageCommand,
+    ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse, StateEstimate,
+    VoltageCommand,
 };
-use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
+use rosnode::{Client, RosNode, qos, topics};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const PERIOD_S: f64 = 0.001;
@@ -98,77 +96,16 @@ fn refs(args: &[String]) -> Vec<&str> {
     args.iter().map(String::as_str).collect()
 }
 
-fn peer(name: &str, domain: u16) -> RosNode {
-    let setup = NodeSetup {
-        name: name.to_string(),
-        namespace: "/".to_string(),
-        dds: DdsConfig::localhost(domain),
-        service_framing: ServiceFraming::Enhanced,
-        parameters: params::ParameterSet::new(),
-    };
-    RosNode::new(setup, &RosArgs::default()).expect("test peer node")
-}
-
-/// Keeps the robot busy: a peer publishing `disturbance` with a 1 Hz sinusoidal body force
-/// of `amplitude_n` every 5 ms once [`Pusher::start`] is called (the realtime plant holds a
-/// disturbance for its watchdog time). Why: a realtime plant integrates from its start, before
-/// any controller is connected, so a run cannot start tilted (0.05 rad falls past the
-/// controller's 0.8 rad limit in ~0.2 s, discovery takes ~0.5-1 s); it starts upright, where
-/// every law commands exactly 0 V, and this force gives the controller something to do.
-struct Pusher {
-    go: Arc<AtomicBool>,
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Pusher {
-    /// Creates the peer now (so that discovery runs in parallel with the nodes'), idle.
-    fn new(domain: u16, amplitude_n: f64) -> Pusher {
-        let go = Arc::new(AtomicBool::new(false));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (go_t, stop_t) = (Arc::clone(&go), Arc::clone(&stop));
-        let thread = std::thread::spawn(move || {
-            let mut node = peer("pusher", domain);
-            let publisher = node
-                .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
-                .unwrap();
-            let mut started = None;
-            while !stop_t.load(Ordering::Relaxed) {
-                if go_t.load(Ordering::Relaxed) {
-                    let t = started
-                        .get_or_insert_with(Instant::now)
-                        .elapsed()
-                        .as_secs_f64();
-                    let force = amplitude_n * (2.0 * std::f64::consts::PI * t).sin();
-                    let _ = publisher.publish(AppliedDisturbance {
-                        injection: "body-force".into(),
-                        value: force,
-                        body_force: force,
-                        ..AppliedDisturbance::default()
-                    });
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        });
-        Pusher {
-            go,
-            stop,
-            thread: Some(thread),
-        }
-    }
-
-    fn start(&self) {
-        self.go.store(true, Ordering::Relaxed);
-    }
-}
-
-impl Drop for Pusher {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
-    }
+/// Keeps the robot busy: a 1 Hz sinusoidal body force of `amplitude_n` on `disturbance` every
+/// 5 ms once [`Pusher::start`] is called (the realtime plant holds a disturbance for its
+/// watchdog time). Why: a realtime plant integrates from its start, before any controller is
+/// connected, so a run cannot start tilted (0.05 rad falls past the controller's 0.8 rad limit
+/// in ~0.2 s, discovery takes ~0.5-1 s); it starts upright, where every law commands exactly
+/// 0 V, and this force gives the controller something to do.
+fn sinusoidal_pusher(domain: u16, amplitude_n: f64) -> Pusher {
+    Pusher::new(domain, "pusher", "", move |t_s| {
+        Some(amplitude_n * (2.0 * std::f64::consts::PI * t_s).sin())
+    })
 }
 
 fn epoch_s(at: SystemTime) -> f64 {
@@ -191,7 +128,7 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
     let dir = scratch("watchdog");
     let domain = domain(0);
     let csv = dir.join("plant.csv");
-    let pusher = Pusher::new(domain, 1.0);
+    let pusher = sinusoidal_pusher(domain, 1.0);
     let args = plant_args(&csv, &[&format!("run.command_timeout_s:={TIMEOUT_S}")]);
     let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
     let mut controller = spawn_node(
@@ -358,7 +295,7 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     // 0.3 N: enough to keep every law working (non-zero, changing voltages at each switch),
     // small enough that the FLC rides out the stale-state holds a loaded machine causes
     // (with 1 N it fell once in three runs, ~0.8 s after a 66 ms command gap).
-    let pusher = Pusher::new(domain, 0.3);
+    let pusher = sinusoidal_pusher(domain, 0.3);
     let mut node = peer("switch_test", domain);
     let client = node.client::<SetStrategy>(topics::SET_STRATEGY).unwrap();
     let status = node

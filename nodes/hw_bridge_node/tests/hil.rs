@@ -27,10 +27,10 @@
 //! Needs the controller binary: `cargo build --release -p controller_node`
 //! (`BALANCEBOT_BIN_DIR` overrides where it is looked for).
 
-use balancebot_e2e::NodeProcess;
+use balancebot_e2e::{NodeProcess, Pusher, peer};
 use balancebot_msgs::std_srvs::{Trigger, TriggerRequest, TriggerResponse};
-use balancebot_msgs::{AppliedDisturbance, BridgeStatus, StateEstimate};
-use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
+use balancebot_msgs::{BridgeStatus, StateEstimate};
+use rosnode::{Client, qos, topics};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -137,17 +137,6 @@ fn rows(path: &Path) -> Vec<[f64; 6]> {
         .collect()
 }
 
-fn peer(name: &str, domain: u16) -> RosNode {
-    let setup = NodeSetup {
-        name: name.to_string(),
-        namespace: "/".to_string(),
-        dds: DdsConfig::localhost(domain),
-        service_framing: ServiceFraming::Enhanced,
-        parameters: params::ParameterSet::new(),
-    };
-    RosNode::new(setup, &RosArgs::default()).expect("test peer node")
-}
-
 /// Collects `hw_bridge/status` and `state` messages with their arrival instants, on a thread.
 struct Watcher {
     statuses: Arc<Mutex<Vec<(Instant, BridgeStatus)>>>,
@@ -240,62 +229,12 @@ impl Drop for Watcher {
     }
 }
 
-/// Publishes the paper impulse on `disturbance` once [`Pusher::start`] is called: a body force of
-/// 1.05 N every 5 ms for 0.2 s, then zeros for 0.1 s (as the disturbance node's profile does).
-struct Pusher {
-    go: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Pusher {
-    /// Creates the peer now (discovery runs while the nodes start), idle.
-    fn new(domain: u16) -> Pusher {
-        let go = Arc::new(AtomicBool::new(false));
-        let go_t = Arc::clone(&go);
-        let thread = std::thread::spawn(move || {
-            let mut node = peer("hil_pusher", domain);
-            let publisher = node
-                .publisher::<AppliedDisturbance>(topics::DISTURBANCE, qos::reliable())
-                .unwrap();
-            let idle_until = Instant::now() + READY_TIMEOUT;
-            while !go_t.load(Ordering::Relaxed) && Instant::now() < idle_until {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            let started = Instant::now();
-            while started.elapsed() < Duration::from_millis(300) {
-                let force_n = if started.elapsed() < Duration::from_millis(200) {
-                    1.05
-                } else {
-                    0.0
-                };
-                let _ = publisher.publish(AppliedDisturbance {
-                    profile: "pulse".into(),
-                    injection: "body-force".into(),
-                    value: force_n,
-                    body_force: force_n,
-                    ..AppliedDisturbance::default()
-                });
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        });
-        Pusher {
-            go,
-            thread: Some(thread),
-        }
-    }
-
-    fn start(&self) {
-        self.go.store(true, Ordering::Relaxed);
-    }
-}
-
-impl Drop for Pusher {
-    fn drop(&mut self) {
-        self.go.store(true, Ordering::Relaxed);
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
-    }
+/// The paper impulse on `disturbance` once [`Pusher::start`] is called: a body force of 1.05 N
+/// every 5 ms for 0.2 s, then zeros for 0.1 s (as the disturbance node's profile does).
+fn impulse_pusher(domain: u16) -> Pusher {
+    Pusher::new(domain, "hil_pusher", "pulse", |t_s| {
+        (t_s < 0.3).then_some(if t_s < 0.2 { 1.05 } else { 0.0 })
+    })
 }
 
 fn call_arm(client: &Client<TriggerRequest, TriggerResponse>) -> TriggerResponse {
@@ -333,7 +272,7 @@ fn lqr_balances_the_emulated_robot_through_the_bridge() {
     let domain = 150;
     let (link, truth, mut emu) = emulated_robot(dir.path(), "0.05");
     let estimate = dir.path().join("estimate.csv");
-    let pusher = Pusher::new(domain);
+    let pusher = impulse_pusher(domain);
     let mut hw = bridge(
         dir.path(),
         domain,
