@@ -38,9 +38,9 @@ use rosnode::topics::{
     DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND, WHEEL_JOINTS,
 };
 use rosnode::{
-    LogLevel, NodeSetup, Publisher, RosArgs, RosNode, Server, StopFlag, Subscription, qos,
+    LogLevel, NodeSetup, PublishFailures, Publisher, RosArgs, RosNode, Server, StopFlag,
+    Subscription, drain, qos,
 };
-use serde::de::DeserializeOwned;
 use std::collections::VecDeque;
 use std::io::Write as _;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -58,9 +58,6 @@ const IMU_FRAME: &str = "imu_link";
 
 /// How many published states are remembered to find the IMU sample a command answers.
 const ORIGIN_MEMORY: usize = 512;
-
-/// At most this many samples are taken from one subscription per pass.
-const MAX_SAMPLES_PER_DRAIN: usize = 256;
 
 /// Faults trigger an immediate status message, but not more often than this.
 const MIN_STATUS_GAP: Duration = Duration::from_millis(10);
@@ -152,7 +149,7 @@ struct Bridge {
     push_seen: Option<Instant>,
     disturbance_warned: bool,
     tx_dropped: u64,
-    publish_failures: u64,
+    publish_failures: PublishFailures,
 }
 
 impl Bridge {
@@ -211,7 +208,7 @@ impl Bridge {
             push_seen: None,
             disturbance_warned: false,
             tx_dropped: 0,
-            publish_failures: 0,
+            publish_failures: PublishFailures::default(),
         })
     }
 
@@ -320,7 +317,7 @@ impl Bridge {
             stats.frames_missed,
             self.reconnects,
             self.tx_dropped,
-            self.publish_failures
+            self.publish_failures.count()
         );
         let _ = std::io::stdout().flush();
         Ok(())
@@ -696,7 +693,7 @@ impl Bridge {
             tilt: state.tilt_rad,
             tilt_rate: state.tilt_rate_rad_s,
         });
-        self.check_publish(STATE, result.map_err(|e| format!("{e:?}")));
+        self.publish_failures.check(&self.node, STATE, result);
 
         let si = self
             .config
@@ -725,7 +722,7 @@ impl Bridge {
             linear_acceleration_covariance: COVARIANCE_NOT_PROVIDED,
         };
         let result = self.io.imu.publish(imu);
-        self.check_publish(IMU, result.map_err(|e| format!("{e:?}")));
+        self.publish_failures.check(&self.node, IMU, result);
 
         let r = self.config.estimation.odometry.encoder.wheel_radius_m;
         let joints = JointState {
@@ -736,7 +733,8 @@ impl Bridge {
             effort: Vec::new(),
         };
         let result = self.io.joint_states.publish(joints);
-        self.check_publish(JOINT_STATES, result.map_err(|e| format!("{e:?}")));
+        self.publish_failures
+            .check(&self.node, JOINT_STATES, result);
 
         if let Some(ready) = self.ready_at
             && self.config.run.trajectory_csv().is_some()
@@ -755,20 +753,8 @@ impl Bridge {
         }
     }
 
-    fn check_publish(&mut self, topic: &str, result: Result<(), String>) {
-        if let Err(error) = result {
-            self.publish_failures += 1;
-            if self.publish_failures == 1 {
-                self.log(
-                    LogLevel::Warn,
-                    &format!("publishing {topic} failed: {error} (further failures are counted)"),
-                );
-            }
-        }
-    }
-
     fn take_commands(&mut self) {
-        let commands = drain(&self.io.commands, VOLTAGE_COMMAND, &self.node);
+        let commands = drain(&self.io.commands, VOLTAGE_COMMAND, &self.node, None);
         if commands.is_empty() {
             return;
         }
@@ -804,7 +790,7 @@ impl Bridge {
     }
 
     fn take_disturbances(&mut self) {
-        let disturbances = drain(&self.io.disturbances, DISTURBANCE, &self.node);
+        let disturbances = drain(&self.io.disturbances, DISTURBANCE, &self.node, None);
         let Some(newest) = disturbances.last() else {
             return;
         };
@@ -883,7 +869,8 @@ impl Bridge {
             reconnects: self.reconnects,
         };
         let result = self.io.status.publish(status);
-        self.check_publish(STATUS_TOPIC, result.map_err(|e| format!("{e:?}")));
+        self.publish_failures
+            .check(&self.node, STATUS_TOPIC, result);
         self.fault_bits = 0;
         self.status_due = false;
         self.last_status = Some(Instant::now());
@@ -933,25 +920,6 @@ struct Batch {
     estimates: Vec<SafetyInput>,
     valid_frames: usize,
     others: Vec<SafetyInput>,
-}
-
-fn drain<M: DeserializeOwned + 'static>(
-    subscription: &Subscription<M>,
-    topic: &str,
-    node: &RosNode,
-) -> Vec<M> {
-    let mut samples = Vec::new();
-    for _ in 0..MAX_SAMPLES_PER_DRAIN {
-        match subscription.take() {
-            Ok(Some((message, _info))) => samples.push(message),
-            Ok(None) => break,
-            Err(error) => node.log(
-                LogLevel::Warn,
-                &format!("{topic}: a sample that does not decode was dropped: {error:?}"),
-            ),
-        }
-    }
-    samples
 }
 
 #[cfg(test)]

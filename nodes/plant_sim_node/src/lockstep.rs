@@ -5,7 +5,7 @@
 //! and closing a period exactly as `run_closed_loop` does. [`run`] moves it over DDS.
 
 use crate::config::RunConfig;
-use crate::shell::{MAX_SAMPLES_PER_DRAIN, Shell, disturbance_is_finite};
+use crate::shell::{Shell, disturbance_is_finite};
 use crate::{Outcome, StopFlag};
 use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
@@ -14,7 +14,7 @@ use disturbance::Injected;
 use plant_sim::simulator::{Simulator, StepReport};
 use plant_sim::{PlantInput, State};
 use rosnode::topics::{DISTURBANCE, LOCKSTEP_RESEND, VOLTAGE_COMMAND};
-use rosnode::{LogLevel, Waiter};
+use rosnode::{LogLevel, MAX_SAMPLES_PER_DRAIN, Waiter};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 

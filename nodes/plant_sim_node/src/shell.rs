@@ -10,14 +10,10 @@ use plant_sim::{PlantInput, State};
 use rosnode::topics::{
     CLOCK, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
-use rosnode::{LogLevel, NodeError, Publisher, RosNode, Subscription, Waiter, qos};
-use serde::de::DeserializeOwned;
+use rosnode::{
+    LogLevel, NodeError, PublishFailures, Publisher, RosNode, Subscription, Waiter, drain, qos,
+};
 use std::io::Write as _;
-
-/// At most this many samples are taken from one subscription per drain, so a flood of
-/// undecodable samples cannot starve the loop. A drain that stops there has not armed its
-/// subscription: take again before parking.
-pub const MAX_SAMPLES_PER_DRAIN: usize = 256;
 
 /// The plant constants the published messages need.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,7 +34,7 @@ pub struct Shell {
     disturbances: Subscription<AppliedDisturbance>,
     constants: PlantConstants,
     ready_printed: bool,
-    publish_failures: u64,
+    publish_failures: PublishFailures,
 }
 
 impl Shell {
@@ -67,7 +63,7 @@ impl Shell {
             node,
             constants,
             ready_printed: false,
-            publish_failures: 0,
+            publish_failures: PublishFailures::default(),
         })
     }
 
@@ -113,14 +109,12 @@ impl Shell {
     ) {
         let accel = outputs::axle_acceleration_m_s2(simulator, state, held_input);
         let imu = outputs::imu(state, accel, self.constants.gravity_m_s2, stamp);
-        let imu_result = self.imu.publish(imu).map_err(|e| format!("{e:?}"));
-        self.check_publish(IMU, imu_result);
+        let imu_result = self.imu.publish(imu);
+        self.publish_failures.check(&self.node, IMU, imu_result);
         let joints = outputs::joint_states(state, self.constants.wheel_radius_m, stamp);
-        let joints_result = self
-            .joint_states
-            .publish(joints)
-            .map_err(|e| format!("{e:?}"));
-        self.check_publish(JOINT_STATES, joints_result);
+        let joints_result = self.joint_states.publish(joints);
+        self.publish_failures
+            .check(&self.node, JOINT_STATES, joints_result);
     }
 
     /// `state` first, then `clock` (when this node publishes it): the controller's answer to
@@ -128,39 +122,21 @@ impl Shell {
     /// order changes no data, because every answer is matched by its stamp (see the lockstep
     /// contract in `rosnode::topics`).
     pub fn publish_clock_and_state(&mut self, state: &State, stamp: Time) {
-        let result = self
-            .state
-            .publish(outputs::state_estimate(state, stamp))
-            .map_err(|e| format!("{e:?}"));
-        self.check_publish(STATE, result);
+        let result = self.state.publish(outputs::state_estimate(state, stamp));
+        self.publish_failures.check(&self.node, STATE, result);
         if let Some(clock) = &self.clock {
-            let result = clock
-                .publish(Clock { clock: stamp })
-                .map_err(|e| format!("{e:?}"));
-            self.check_publish(CLOCK, result);
-        }
-    }
-
-    fn check_publish(&mut self, topic: &str, result: Result<(), String>) {
-        if let Err(error) = result {
-            self.publish_failures += 1;
-            // The first failure is what matters; the count goes into the summary.
-            if self.publish_failures == 1 {
-                self.log(
-                    LogLevel::Warn,
-                    &format!("publishing {topic} failed: {error} (further failures are counted)"),
-                );
-            }
+            let result = clock.publish(Clock { clock: stamp });
+            self.publish_failures.check(&self.node, CLOCK, result);
         }
     }
 
     pub fn publish_failures(&self) -> u64 {
-        self.publish_failures
+        self.publish_failures.count()
     }
 
     /// Every voltage command waiting now, oldest first; undecodable ones are logged and dropped.
     /// With a `waiter`, the subscription is left armed to wake it (unless the drain stopped at
-    /// [`MAX_SAMPLES_PER_DRAIN`]).
+    /// [`rosnode::MAX_SAMPLES_PER_DRAIN`]).
     pub fn take_commands(&self, waiter: Option<&Waiter>) -> Vec<VoltageCommand> {
         drain(&self.commands, VOLTAGE_COMMAND, &self.node, waiter)
     }
@@ -169,30 +145,6 @@ impl Shell {
     pub fn take_disturbances(&self, waiter: Option<&Waiter>) -> Vec<AppliedDisturbance> {
         drain(&self.disturbances, DISTURBANCE, &self.node, waiter)
     }
-}
-
-fn drain<M: DeserializeOwned + 'static>(
-    subscription: &Subscription<M>,
-    topic: &str,
-    node: &RosNode,
-    waiter: Option<&Waiter>,
-) -> Vec<M> {
-    let mut samples = Vec::new();
-    for _ in 0..MAX_SAMPLES_PER_DRAIN {
-        let taken = match waiter {
-            Some(waiter) => waiter.take(subscription),
-            None => rosnode::try_take(subscription),
-        };
-        match taken {
-            Ok(Some(message)) => samples.push(message),
-            Ok(None) => break,
-            Err(error) => node.log(
-                LogLevel::Warn,
-                &format!("{topic}: a sample that does not decode was dropped: {error:?}"),
-            ),
-        }
-    }
-    samples
 }
 
 /// True when the fields of `disturbance` that reach the plant are all finite.

@@ -20,9 +20,9 @@ mod wait;
 pub use args::{ArgsError, ParamOverride, Remap, RosArgs};
 pub use discovery::{DdsConfig, DiscoveryRange, EnvError};
 pub use names::NameError;
-pub use node::{NodeError, NodeSetup, RosNode, ServiceFraming, load_parameters};
+pub use node::{NodeError, NodeSetup, PublishFailures, RosNode, ServiceFraming, load_parameters};
 pub use ros2_client::log::LogLevel;
 pub use ros2_client::{Client, Publisher, Server, Subscription};
 pub use signals::{StopFlag, stop_flag};
 
-pub use wait::{Waiter, receive, try_take};
+pub use wait::{MAX_SAMPLES_PER_DRAIN, Waiter, drain, receive, try_take};

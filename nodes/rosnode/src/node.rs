@@ -404,6 +404,31 @@ fn parse_log_level(levels: &[String], node_name: &str) -> Result<LogLevel, ArgsE
     Ok(chosen)
 }
 
+/// Failed publishes of a node's loop: the first is logged (naming its topic), the rest only
+/// counted, for the node's summary, so that a loop that cannot publish does not flood the log.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PublishFailures {
+    count: u64,
+}
+
+impl PublishFailures {
+    pub fn check<E: fmt::Debug>(&mut self, node: &RosNode, topic: &str, result: Result<(), E>) {
+        if let Err(error) = result {
+            self.count += 1;
+            if self.count == 1 {
+                node.log(
+                    LogLevel::Warn,
+                    &format!("publishing {topic} failed: {error:?} (further failures are counted)"),
+                );
+            }
+        }
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,7 +9,7 @@
 //! leaves the token set and `park_timeout` returns at once. Spurious returns (a stale waker of
 //! an earlier wait, an unrelated unpark) only cost one more empty take.
 
-use crate::Subscription;
+use crate::{LogLevel, RosNode, Subscription};
 use futures::Stream;
 use ros2_client::ReadError;
 use serde::de::DeserializeOwned;
@@ -136,4 +136,37 @@ pub fn receive<M: DeserializeOwned + 'static>(
     timeout: Duration,
 ) -> Result<Option<M>, ReadError> {
     THREAD_WAITER.with(|waiter| waiter.receive(subscription, timeout))
+}
+
+/// The most samples one [`drain`] takes, so that a flood (of undecodable samples, say) cannot
+/// starve a loop; what is left stays queued. A drain that stops there has not armed its
+/// subscription: take again before parking.
+pub const MAX_SAMPLES_PER_DRAIN: usize = 256;
+
+/// Every sample of `subscription` waiting now, oldest first, at most
+/// [`MAX_SAMPLES_PER_DRAIN`]; one that does not decode is logged on `node` (naming `topic`)
+/// and dropped. With a `waiter` the subscription is left armed to wake it (unless the drain
+/// stopped at the limit); without one nothing is armed ([`try_take`]).
+pub fn drain<M: DeserializeOwned + 'static>(
+    subscription: &Subscription<M>,
+    topic: &str,
+    node: &RosNode,
+    waiter: Option<&Waiter>,
+) -> Vec<M> {
+    let mut samples = Vec::new();
+    for _ in 0..MAX_SAMPLES_PER_DRAIN {
+        let taken = match waiter {
+            Some(waiter) => waiter.take(subscription),
+            None => try_take(subscription),
+        };
+        match taken {
+            Ok(Some(message)) => samples.push(message),
+            Ok(None) => break,
+            Err(error) => node.log(
+                LogLevel::Warn,
+                &format!("{topic}: a sample that does not decode was dropped: {error:?}"),
+            ),
+        }
+    }
+    samples
 }
