@@ -214,6 +214,27 @@ fn lockstep_run(dir: &Path, domain: u16) -> (PathBuf, PathBuf, PathBuf) {
     (bag, run_dir, csv)
 }
 
+/// `balancebot sim --bag` of the scenario [`lockstep_run`] runs over DDS (LQR, paper impulse,
+/// 3 s), in process: `dir/sim-bag`.
+fn sim_bag_of_the_lockstep_run(dir: &Path, domain: u16) -> PathBuf {
+    let sim_bag = dir.join("sim-bag");
+    let mut sim = command("balancebot", domain);
+    sim.args([
+        "sim",
+        "--controller",
+        "lqr",
+        "--scenario",
+        "paper-impulse",
+        "--param",
+        "balancebot.duration_s:=3",
+        "--bag",
+    ])
+    .arg(&sim_bag)
+    .stdout(Stdio::null());
+    run_ok(sim, "balancebot sim --bag");
+    sim_bag
+}
+
 #[test]
 fn lockstep_run_bag_is_the_trajectory_and_gives_the_sim_metrics() {
     let dir = scratch("lockstep");
@@ -263,22 +284,7 @@ fn lockstep_run_bag_is_the_trajectory_and_gives_the_sim_metrics() {
         },
         "balancebot analyze",
     );
-    let sim_bag = dir.join("sim-bag");
-    let mut sim = command("balancebot", 71);
-    sim.args([
-        "sim",
-        "--controller",
-        "lqr",
-        "--scenario",
-        "paper-impulse",
-        "--param",
-        "balancebot.duration_s:=3",
-        "--format",
-        "csv",
-        "--bag",
-    ])
-    .arg(&sim_bag);
-    run_ok(sim, "balancebot sim --bag");
+    let sim_bag = sim_bag_of_the_lockstep_run(&dir, 71);
     let sim_analyze = run_ok(
         {
             let mut c = command("balancebot", 71);
@@ -301,21 +307,7 @@ fn lockstep_run_bag_is_the_trajectory_and_gives_the_sim_metrics() {
 fn sim_bag_holds_the_recorded_types_schemas_and_bytes() {
     let dir = scratch("sim-vs-recorded");
     let (bag, _run_dir, _csv) = lockstep_run(&dir, 160);
-    let sim_bag = dir.join("sim-bag");
-    let mut sim = command("balancebot", 160);
-    sim.args([
-        "sim",
-        "--controller",
-        "lqr",
-        "--scenario",
-        "paper-impulse",
-        "--param",
-        "balancebot.duration_s:=3",
-        "--bag",
-    ])
-    .arg(&sim_bag)
-    .stdout(Stdio::null());
-    run_ok(sim, "balancebot sim --bag");
+    let sim_bag = sim_bag_of_the_lockstep_run(&dir, 160);
     // `sim --bag` writes what the recorder writes from DDS: per topic the same type and the
     // same schema text, and for a stamp both hold, the same CDR bytes (the lockstep run is the
     // in-process run, so the messages are the same messages)
