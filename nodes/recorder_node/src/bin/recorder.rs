@@ -97,6 +97,34 @@ struct Tap {
     subscription: Box<dyn RawSubscription>,
 }
 
+/// Writes `samples` (sorted by arrival) to the bag, each logged at the clock current when it
+/// arrived (a `/clock` sample moves that clock first).
+fn write_in_arrival_order(
+    samples: std::vec::Drain<'_, (usize, recorder_node::RawSample)>,
+    taps: &[Tap],
+    timer: &mut LogTimer,
+    writer: &mut BagWriter,
+) -> Result<(), String> {
+    for (index, sample) in samples {
+        let tap = &taps[index];
+        let received_ns = sample.received_ns.unwrap_or_else(wall_now_ns);
+        if tap.is_clock
+            && let Some(clock_ns) = sample.clock_ns
+        {
+            timer.clock(clock_ns);
+        }
+        let log_time = timer.log_time(received_ns);
+        let publish_time = sample
+            .source_ns
+            .and_then(|ns| u64::try_from(ns).ok())
+            .unwrap_or(log_time);
+        writer
+            .write(tap.topic, log_time, publish_time, &sample.data)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
 fn run() -> Result<(), String> {
     let (own_args, ros_args) = RosArgs::from_env().map_err(|e| e.to_string())?;
     if own_args.iter().skip(1).any(|a| a == "--help" || a == "-h") {
@@ -192,10 +220,16 @@ fn run() -> Result<(), String> {
     let _ = std::io::stdout().flush();
 
     let mut timer = LogTimer::new(mode);
+    // Samples taken but not yet written: this round's, and those held back from the last.
     let mut round: Vec<(usize, recorder_node::RawSample)> = Vec::new();
     let mut failures: u64 = 0;
     while !stop.is_set() {
-        round.clear();
+        // Everything that arrived before this instant is in the readers now; what arrives while
+        // they are drained one after another waits for the next round, so that a `state` taken
+        // late in the round does not miss the `/clock` tick that arrived before it and sits in
+        // a reader drained earlier (log times would lag the clock by the drain's duration).
+        let cutoff_ns = wall_now_ns();
+        let held = round.len();
         for (index, tap) in taps.iter().enumerate() {
             loop {
                 match tap.subscription.take_raw() {
@@ -210,32 +244,26 @@ fn run() -> Result<(), String> {
                 }
             }
         }
-        if round.is_empty() {
+        if round.len() == held {
             writer.flush_if_due().map_err(fail)?;
             std::thread::sleep(IDLE_SLEEP);
-            continue;
         }
         // Arrival order across topics, so that a message gets the clock that was current when
         // it arrived, not the one of whichever reader was drained first.
-        round.sort_by_key(|(_, sample)| sample.received_ns.unwrap_or(i64::MAX));
-        for (index, sample) in round.drain(..) {
-            let tap = &taps[index];
-            let received_ns = sample.received_ns.unwrap_or_else(wall_now_ns);
-            if tap.is_clock
-                && let Some(clock_ns) = sample.clock_ns
-            {
-                timer.clock(clock_ns);
-            }
-            let log_time = timer.log_time(received_ns);
-            let publish_time = sample
-                .source_ns
-                .and_then(|ns| u64::try_from(ns).ok())
-                .unwrap_or(log_time);
-            writer
-                .write(tap.topic, log_time, publish_time, &sample.data)
-                .map_err(fail)?;
-        }
+        round.sort_by_key(|(_, sample)| match sample.received_ns {
+            Some(ns) if ns > cutoff_ns => (true, ns),
+            Some(ns) => (false, ns),
+            None => (false, i64::MAX),
+        });
+        let due = round
+            .iter()
+            .position(|(_, sample)| sample.received_ns.is_some_and(|ns| ns > cutoff_ns))
+            .unwrap_or(round.len());
+        write_in_arrival_order(round.drain(..due), &taps, &mut timer, &mut writer)?;
     }
+    // Stopping: what was held back is written too.
+    round.sort_by_key(|(_, sample)| sample.received_ns.unwrap_or(i64::MAX));
+    write_in_arrival_order(round.drain(..), &taps, &mut timer, &mut writer)?;
     let summary = writer.finish().map_err(fail)?;
     node.log(
         LogLevel::Info,
