@@ -1,7 +1,9 @@
 //! Faults of the real node processes over loopback DDS, in realtime mode (wall clock, 1 kHz):
 //!
-//! 1. the controller is SIGKILLed: the plant's watchdog zeroes the voltage within
-//!    `run.command_timeout_s` (+ one period) of the last command, and says so on stderr;
+//! 1. the controller is SIGKILLed while it is controlling: the plant holds its last command
+//!    for `run.command_timeout_s`, then zeroes the voltage and says so on stderr (bounded in
+//!    plant time whatever the machine's stalls; an attempt in which a stall had already made
+//!    the controller command 0 V is repeated, up to 3);
 //! 2. PD → LQR → SMC → FLC switched through `controller/set_strategy` in one run, under a
 //!    sinusoidal push (see [`sinusoidal_pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
 //!    the law's own step, measured away from the switches);
@@ -115,20 +117,47 @@ fn epoch_s(at: SystemTime) -> f64 {
 // ---------------------------------------------------------------------------------------------
 // 1. watchdog
 
+/// Why an attempt of the watchdog test could not judge the watchdog (the machine, not the
+/// code under test); anything the watchdog itself got wrong panics instead.
+struct Inconclusive(String);
+
 #[test]
 fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_period() {
     let _serial = serial();
+    // The watchdog can only be judged when the controller was really controlling at the kill.
+    // This VM now and then stops both node processes for 50-100 ms: the controller then
+    // commands 0 V for stale state, and a robot left open-loop that long can fall (CI saw it:
+    // 0 V from 0.4 s before the kill, the fall latch). Such an attempt is repeated; a wrong
+    // hold fails at once, in any attempt.
+    const ATTEMPTS: u32 = 3;
+    let mut inconclusive = Vec::new();
+    for attempt in 0..ATTEMPTS {
+        match watchdog_attempt(attempt) {
+            Ok(()) => return,
+            Err(Inconclusive(why)) => {
+                eprintln!("attempt {}: cannot judge the watchdog: {why}", attempt + 1);
+                inconclusive.push(why);
+            }
+        }
+    }
+    panic!(
+        "in none of {ATTEMPTS} attempts was the controller controlling when it was killed:\n{}",
+        inconclusive.join("\n")
+    );
+}
+
+fn watchdog_attempt(attempt: u32) -> Result<(), Inconclusive> {
     const TIMEOUT_S: f64 = 0.05;
-    // The watchdog compares the wall-clock instants at which the plant's loop *took* the
-    // commands; the CSV's times are the cycles' deadlines. The two differ by how late the
-    // loop woke up, which on this shared machine can be a few periods now and then.
-    // 10 ms: far below "held on" (the plant would apply the last command until stopped, 1 s)
-    // and the check below bounds the hold from beneath as well.
-    const SCHEDULING_SLACK_S: f64 = 0.010;
-    let dir = scratch("watchdog");
-    let domain = domain(0);
+    // CSV times are sums of periods printed in shortest form: compare with a hair of slack.
+    const ROUNDING_S: f64 = 1e-9;
+    let dir = scratch(&format!("watchdog-{attempt}"));
+    let domain = domain(10 + attempt);
     let csv = dir.join("plant.csv");
     let pusher = sinusoidal_pusher(domain, 1.0);
+    let mut watcher = peer("command_watcher", domain);
+    let commands = watcher
+        .subscription::<VoltageCommand>(topics::VOLTAGE_COMMAND, qos::reliable())
+        .unwrap();
     let args = plant_args(&csv, &[&format!("run.command_timeout_s:={TIMEOUT_S}")]);
     let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
     let mut controller = spawn_node(
@@ -139,14 +168,50 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
     );
     plant.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
     pusher.start();
-    std::thread::sleep(Duration::from_millis(1500));
-    controller.signal("KILL");
+    let kill_after = Instant::now() + Duration::from_millis(1500);
+    // Kill (SIGKILL, no `kill` process in between) right after a non-zero command: the
+    // controller is answering states then, not holding 0 V.
+    let mut last_command = None;
+    let give_up = kill_after + Duration::from_secs(2);
+    loop {
+        match rosnode::receive(&commands, Duration::from_millis(100)) {
+            Ok(Some(command)) => {
+                let voltage = command.voltage;
+                last_command = Some(command);
+                if voltage != 0.0 && Instant::now() >= kill_after {
+                    break;
+                }
+            }
+            Ok(None) => {}
+            Err(e) => panic!("voltage command did not decode: {e:?}"),
+        }
+        if Instant::now() >= give_up {
+            break;
+        }
+    }
+    controller.child.kill().expect("SIGKILL the controller");
     let killed = controller.wait(EXIT_TIMEOUT);
     assert!(!killed.success(), "the controller was SIGKILLed: {killed}");
+    // What it sent before it died and is still on its way.
+    while let Ok(Some(command)) = rosnode::receive(&commands, Duration::from_millis(200)) {
+        last_command = Some(command);
+    }
     std::thread::sleep(Duration::from_millis(1000));
     plant.signal("INT");
     let exit = plant.wait(EXIT_TIMEOUT);
     assert!(exit.success(), "plant_sim: {exit}\n{}", plant.stderr());
+    let last_command = last_command.expect("the controller never sent a command");
+    if last_command.voltage == 0.0 {
+        let cutoff = controller
+            .stderr()
+            .lines()
+            .rfind(|l| l.contains("commanding 0 V"))
+            .unwrap_or("(no cutoff logged)")
+            .to_string();
+        return Err(Inconclusive(format!(
+            "its last command was 0 V; its last cutoff line: {cutoff}"
+        )));
+    }
 
     let rows = rows(&csv);
     let voltage = |r: &[f64; 6]| r[5];
@@ -155,28 +220,40 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
         .position(|r| voltage(r) != 0.0)
         .expect("the controller never commanded a non-zero voltage");
     let last = rows.iter().rposition(|r| voltage(r) != 0.0).unwrap();
+    assert_eq!(
+        voltage(&rows[last]),
+        last_command.voltage,
+        "the plant's last non-zero voltage is not the controller's last command"
+    );
     // The last command held: the run of identical voltages that ends at `last`. While the
     // controller runs, every period brings a new state and so a new command.
     let mut held_from = last;
     while held_from > first && voltage(&rows[held_from - 1]) == voltage(&rows[last]) {
         held_from -= 1;
     }
-    let last_command_t = rows[held_from][0];
-    let zeroed_t = rows[last][0] + PERIOD_S;
-    let hold_s = rows[last][0] - last_command_t;
-    let controlled_s = last_command_t - rows[first][0];
+    assert!(
+        rows.len() > last + 2,
+        "the plant stopped right after the last command"
+    );
+    let t = |r: usize| rows[r][0];
+    let controlled_s = t(held_from) - t(first);
     eprintln!(
-        "first command at t = {:.4} s, last at {last_command_t:.4} s (controlled {controlled_s:.3} s), \
-         held {:.1} ms, zero from {zeroed_t:.4} s to {:.4} s",
-        rows[first][0],
-        hold_s * 1e3,
-        rows.last().unwrap()[0]
+        "first command at t = {:.4} s, last at {:.4} s (controlled {controlled_s:.3} s), \
+         held over rows {:.4}..={:.4} s, zero from {:.4} s (next row {:.4} s) to {:.4} s",
+        t(first),
+        t(held_from),
+        t(held_from),
+        t(last),
+        t(last + 1),
+        t(last + 2),
+        t(rows.len() - 1)
     );
 
     // Before the kill the loop really was closed: non-zero, changing voltages for ~1.5 s
-    // (otherwise a zero voltage afterwards would prove nothing).
-    // (The first non-zero command answers the first push, which follows the ready line by
-    // the pusher's discovery, so a little less than 1.5 s is fine.)
+    // (otherwise a zero voltage afterwards would prove nothing). The first non-zero command
+    // answers the first push, which follows the ready line by the pusher's discovery, so a
+    // little less than 1.5 s is fine. Stale-state holds (0 V) and periods in which a stalled
+    // controller had not answered yet (same voltage) are what the margins allow for.
     assert!(
         (0.8..4.0).contains(&controlled_s),
         "the last command came {controlled_s} s after the first; the kill was 1.5 s after it"
@@ -184,31 +261,37 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
     let before = &rows[first..held_from];
     let non_zero = before.iter().filter(|r| voltage(r) != 0.0).count();
     assert!(
-        non_zero as f64 >= 0.95 * before.len() as f64,
+        non_zero as f64 >= 0.8 * before.len() as f64,
         "{non_zero} of {} rows non-zero before the kill",
         before.len()
     );
     let changes = before.windows(2).filter(|w| w[0][5] != w[1][5]).count();
     assert!(
-        changes as f64 >= 0.8 * before.len() as f64,
+        changes as f64 >= 0.5 * before.len() as f64,
         "the voltage changed in only {changes} of {} periods before the kill",
         before.len()
     );
     // The watchdog: the last command is held for the timeout (not zeroed early, not held on).
+    // In plant time a row's command is polled at or after the row's own deadline and before
+    // the next row's (a row after a stall starts later: the plant skips the missed periods),
+    // so the wall-clock hold lies strictly between these two spans, whatever the stalls.
+    let shortest_s = t(last) - t(held_from + 1);
+    let longest_s = t(last + 2) - t(held_from);
     assert!(
-        hold_s <= TIMEOUT_S + PERIOD_S + SCHEDULING_SLACK_S,
-        "the last command was applied for {:.1} ms, watchdog {:.0} ms",
-        hold_s * 1e3,
+        shortest_s < TIMEOUT_S + ROUNDING_S,
+        "the last command was still applied {:.1} ms after it arrived, watchdog {:.0} ms",
+        shortest_s * 1e3,
         TIMEOUT_S * 1e3
     );
     assert!(
-        hold_s >= TIMEOUT_S - PERIOD_S - SCHEDULING_SLACK_S,
-        "the voltage was zeroed after only {:.1} ms",
-        hold_s * 1e3
+        longest_s > TIMEOUT_S - ROUNDING_S,
+        "the voltage was zeroed at most {:.1} ms after the last command arrived, watchdog {:.0} ms",
+        longest_s * 1e3,
+        TIMEOUT_S * 1e3
     );
     // ... and the plant went on at zero volts until it was stopped ~1 s later.
     assert!(rows[last + 1..].iter().all(|r| voltage(r) == 0.0));
-    let zero_for_s = rows.last().unwrap()[0] - zeroed_t;
+    let zero_for_s = t(rows.len() - 1) - t(last + 1);
     assert!(zero_for_s > 0.5, "only {zero_for_s} s at zero volts");
     assert!(rows.iter().flatten().all(|v| v.is_finite()));
     let stderr = plant.stderr();
@@ -216,6 +299,7 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
         stderr.contains("watchdog: no command for") && stderr.contains("voltage zeroed"),
         "plant_sim stderr:\n{stderr}"
     );
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
