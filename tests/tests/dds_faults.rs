@@ -5,12 +5,15 @@
 //!    plant time whatever the machine's stalls; an attempt in which a stall had already made
 //!    the controller command 0 V is repeated, up to 3);
 //! 2. PD → LQR → SMC → FLC switched through `controller/set_strategy` in one run, under a
-//!    sinusoidal push (see [`sinusoidal_pusher`] for why not from an initial tilt): the robot stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
-//!    the law's own step, measured away from the switches);
+//!    sinusoidal push (see [`sinusoidal_pusher`] for why not from an initial tilt): the robot
+//!    stays up and no voltage step near a switch exceeds the documented bumpless bound (plus
+//!    the law's own step, measured away from the switches); an attempt in which a machine
+//!    stall of ≥ 50 ms preceded a fall, or a 0 V hold covered a switch, is repeated, up to 3;
 //! 3. a peer publishes non-finite voltage commands: the plant rejects them, logs it, and its
 //!    state stays finite while the loop goes on;
 //! 4. a tilted plant started 1.5 s before its controller holds its initial state until the
-//!    first command, and the controller catches it from there.
+//!    first command, and the controller catches it from there (an attempt in which a stall of
+//!    ≥ 50 ms preceded a fall is repeated, up to 3).
 //!
 //! Every test has a ROS_DOMAIN_ID of its own and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; the
 //! children are killed on every path (drop guard) and every wait has a timeout. The tests take
@@ -117,9 +120,46 @@ fn epoch_s(at: SystemTime) -> f64 {
 // ---------------------------------------------------------------------------------------------
 // 1. watchdog
 
-/// Why an attempt of the watchdog test could not judge the watchdog (the machine, not the
-/// code under test); anything the watchdog itself got wrong panics instead.
+/// Why an attempt of a realtime test could not judge what it tests (the machine, not the
+/// code under test); anything the code itself got wrong panics instead.
 struct Inconclusive(String);
+
+/// Attempts of a realtime test run one after another until one is conclusive (it passed, or
+/// it panicked); fails with every reason if none of `ATTEMPTS` was.
+fn until_conclusive(what: &str, attempt: impl Fn(u32) -> Result<(), Inconclusive>) {
+    const ATTEMPTS: u32 = 3;
+    let mut inconclusive = Vec::new();
+    for n in 0..ATTEMPTS {
+        match attempt(n) {
+            Ok(()) => return,
+            Err(Inconclusive(why)) => {
+                eprintln!("attempt {}: cannot judge {what}: {why}", n + 1);
+                inconclusive.push(why);
+            }
+        }
+    }
+    panic!(
+        "none of {ATTEMPTS} attempts could judge {what}:\n{}",
+        inconclusive.join("\n")
+    );
+}
+
+/// The longest gap between consecutive CSV rows up to the first row with |tilt| ≥ `limit_rad`
+/// (all rows if none): `(t before the gap, gap)`, s. A realtime plant that was not scheduled
+/// skips the periods it missed, so a gap is a stretch in which nobody closed the loop.
+fn longest_stall_before_fall(rows: &[[f64; 6]], limit_rad: f64) -> (f64, f64) {
+    let fall = rows
+        .iter()
+        .position(|r| r[3].abs() >= limit_rad)
+        .unwrap_or(rows.len());
+    rows[..fall]
+        .windows(2)
+        .map(|w| (w[0][0], w[1][0] - w[0][0]))
+        .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+}
+
+/// The plant's watchdog time: a longer gap in its rows is a loop the machine opened.
+const STALL_S: f64 = 0.05;
 
 #[test]
 fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_period() {
@@ -129,21 +169,7 @@ fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_p
     // commands 0 V for stale state, and a robot left open-loop that long can fall (CI saw it:
     // 0 V from 0.4 s before the kill, the fall latch). Such an attempt is repeated; a wrong
     // hold fails at once, in any attempt.
-    const ATTEMPTS: u32 = 3;
-    let mut inconclusive = Vec::new();
-    for attempt in 0..ATTEMPTS {
-        match watchdog_attempt(attempt) {
-            Ok(()) => return,
-            Err(Inconclusive(why)) => {
-                eprintln!("attempt {}: cannot judge the watchdog: {why}", attempt + 1);
-                inconclusive.push(why);
-            }
-        }
-    }
-    panic!(
-        "in none of {ATTEMPTS} attempts was the controller controlling when it was killed:\n{}",
-        inconclusive.join("\n")
-    );
+    until_conclusive("the watchdog", watchdog_attempt);
 }
 
 fn watchdog_attempt(attempt: u32) -> Result<(), Inconclusive> {
@@ -341,31 +367,41 @@ impl SwitchPeer {
         panic!("no SetStrategy response for {strategy} within 30 s");
     }
 
-    /// The first status that reports `strategy` active (no safety cutoff), within 10 s.
-    fn status_with(&mut self, strategy: &str) -> ControllerStatus {
+    /// The first status that reports `strategy` active (no safety cutoff), within 10 s; the
+    /// newest cutoff reason otherwise.
+    fn status_with(&mut self, strategy: &str) -> Result<ControllerStatus, String> {
         let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
+        let mut newest = None;
+        while Instant::now() < deadline {
             match rosnode::receive(&self.status, Duration::from_millis(50)) {
                 Ok(Some(status)) if status.strategy == strategy && status.active => {
-                    return status;
+                    return Ok(status);
                 }
-                Ok(_) => {}
+                Ok(Some(status)) => newest = Some(status),
+                Ok(None) => {}
                 Err(e) => panic!("status did not decode: {e:?}"),
             }
-            assert!(
-                Instant::now() < deadline,
-                "no active /controller/status with strategy {strategy} within 10 s"
-            );
         }
+        Err(format!(
+            "no active /controller/status with strategy {strategy} within 10 s (newest: {newest:?})"
+        ))
     }
 }
 
 #[test]
 fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_step() {
     let _serial = serial();
+    // This VM now and then stops both node processes for 0.1-0.25 s (2 of 12 idle runs at
+    // 17:47 UTC, 2026-12-12: the robot fell 0.1-0.5 s after a 185 ms and a 236 ms gap in the
+    // plant's rows). No law catches a robot left open-loop that long, so such an attempt is
+    // repeated; a fall without such a stall, or a voltage step past the bound, fails at once.
+    until_conclusive("the switching", switching_attempt);
+}
+
+fn switching_attempt(attempt: u32) -> Result<(), Inconclusive> {
     const TILT_LIMIT_RAD: f64 = 0.2;
-    let dir = scratch("switching");
-    let domain = domain(1);
+    let dir = scratch(&format!("switching-{attempt}"));
+    let domain = domain(20 + attempt);
     let csv = dir.join("plant.csv");
     let args = plant_args(
         &csv,
@@ -412,7 +448,7 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     );
     let ready = plant.wait_for_line(topics::READY_LINE_PREFIX, READY_TIMEOUT);
     pusher.start();
-    peer.status_with("pd");
+    let mut trouble = peer.status_with("pd").err();
     // One state sample ties the plant's time (CSV) to the system time: its stamp is the
     // plant's start time plus its plant time, and its tilt identifies its CSV row.
     let anchor = match rosnode::receive(&peer.states, Duration::from_secs(10)) {
@@ -422,18 +458,25 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     };
     let mut switches = Vec::new();
     for (i, strategy) in ["lqr", "smc", "flc"].into_iter().enumerate() {
+        if trouble.is_some() {
+            break;
+        }
         let at = ready + Duration::from_secs(i as u64 + 1);
         std::thread::sleep(at.saturating_duration_since(Instant::now()));
         let sent = epoch_s(SystemTime::now());
         let response = peer.call(strategy);
         let answered = epoch_s(SystemTime::now());
         assert!(response.success, "{strategy}: {}", response.message);
-        peer.status_with(strategy);
+        trouble = peer.status_with(strategy).err();
         switches.push((strategy, sent, answered));
     }
-    std::thread::sleep(Duration::from_millis(1000));
-    let status = peer.status_with("flc");
-    assert_eq!(status.rejected_inputs, 0, "{status:?}");
+    if trouble.is_none() {
+        std::thread::sleep(Duration::from_millis(1000));
+        match peer.status_with("flc") {
+            Ok(status) => assert_eq!(status.rejected_inputs, 0, "{status:?}"),
+            Err(why) => trouble = Some(why),
+        }
+    }
     // The plant first, so that the controller's 0 V at its exit never reaches the CSV.
     drop(pusher);
     plant.signal("INT");
@@ -451,7 +494,18 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     let start_epoch_s = anchor.header.stamp.as_secs_f64() - anchor_row[0];
     let first = rows.iter().position(|r| r[5] != 0.0).expect("no command");
     let max_tilt = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
-    assert!(max_tilt < TILT_LIMIT_RAD, "|tilt| reached {max_tilt} rad");
+    if trouble.is_some() || max_tilt >= TILT_LIMIT_RAD {
+        let (stall_at_s, stall_s) = longest_stall_before_fall(&rows, TILT_LIMIT_RAD);
+        let what = format!(
+            "|tilt| reached {max_tilt:.3} rad; {}; longest stall before the fall {:.0} ms at t = {stall_at_s:.3} s",
+            trouble.as_deref().unwrap_or("statuses fine"),
+            stall_s * 1e3
+        );
+        if stall_s >= STALL_S {
+            return Err(Inconclusive(what));
+        }
+        panic!("{what}");
+    }
     assert!(rows.iter().flatten().all(|v| v.is_finite()));
 
     // The voltage step per control period between consecutive rows (a row after a missed
@@ -469,16 +523,28 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     let in_window = |t: f64| windows.iter().any(|&(a, b)| (a..=b).contains(&t));
     // Exact 0 V rows are safety holds, not a law's output: the controller's stale-state
     // cutoff (newest state > 5 periods old) and the plant's watchdog, both of which a loaded
-    // shared machine triggers now and then. Steps into or out of them are left out (they are
-    // counted and printed); after one the controller restarts bumplessly from 0 V, so the
-    // following τ is transfer, not the law's own step, and stays out of the baseline too.
+    // shared machine triggers now and then. Steps into or out of them are left out (counted
+    // and printed), and so is the τ after one: from the baseline after any hold (after a
+    // controller hold the law restarts bumplessly from 0 V: transfer, not the law's own step),
+    // from the switch windows after a long one (≥ 5 ms, the plant's watchdog after a stall:
+    // the controller never knew, and its command comes back from wherever the law is by then).
     let zero_times: Vec<f64> = rows[first..]
         .iter()
         .filter(|r| r[5] == 0.0)
         .map(|r| r[0])
         .collect();
+    let long_hold_ends: Vec<f64> = (first + 1..rows.len())
+        .filter(|&r| rows[r][5] != 0.0 && rows[r - 1][5] == 0.0)
+        .filter(|&r| {
+            let hold_start = (first..r).rev().take_while(|&z| rows[z][5] == 0.0).last();
+            hold_start.is_some_and(|z| rows[r][0] - rows[z][0] >= 0.005)
+        })
+        .map(|r| rows[r][0])
+        .collect();
     let holds = |r: usize| rows[r][5] == 0.0 || rows[r - 1][5] == 0.0;
-    let after_hold = |t: f64| zero_times.iter().any(|&z| (z..=z + 0.1).contains(&t));
+    let within_tau_after = |ends: &[f64], t: f64| ends.iter().any(|&z| (z..=z + 0.1).contains(&t));
+    let after_hold = |t: f64| within_tau_after(&zero_times, t);
+    let after_long_hold = |t: f64| within_tau_after(&long_hold_ends, t);
     // The law's own step: away from the switches and holds, after the first 0.2 s of control.
     let settled_from = rows[first][0] + 0.2;
     let baseline_v = (first + 1..rows.len())
@@ -503,18 +569,30 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
     );
     for (&(strategy, _, _), &(from, to)) in switches.iter().zip(&windows) {
         let in_switch = |r: &usize| (from..=to).contains(&rows[*r][0]);
-        let held = (first + 1..rows.len())
+        let judged = |r: &usize| !holds(*r) && !after_long_hold(rows[*r][0]);
+        let left_out = (first + 1..rows.len())
             .filter(in_switch)
-            .filter(|&r| holds(r))
+            .filter(|r| !judged(r))
             .count();
+        // The switch itself (request to answer, plus 10 ms) must be judged, or this attempt
+        // says nothing about it.
+        let answer_window = from..=(to - 0.1 + 0.01);
+        if !(first + 1..rows.len())
+            .filter(|r| answer_window.contains(&rows[*r][0]))
+            .any(|r| judged(&r))
+        {
+            return Err(Inconclusive(format!(
+                "the switch to {strategy} (plant t ≈ {from:.3} s) came during or just after a 0 V hold"
+            )));
+        }
         let (worst_r, worst_v) = (first + 1..rows.len())
             .filter(in_switch)
-            .filter(|&r| !holds(r))
+            .filter(judged)
             .map(|r| (r, step(r)))
             .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
         assert!(worst_r > 0, "{strategy}: no CSV rows around the switch");
         eprintln!(
-            "switch to {strategy} at plant t ≈ {from:.3}..{to:.3} s: largest step {worst_v:.4} V/period at t = {:.4} s (voltage {:.3} V); {held} steps into/out of 0 V holds left out",
+            "switch to {strategy} at plant t ≈ {from:.3}..{to:.3} s: largest step {worst_v:.4} V/period at t = {:.4} s (voltage {:.3} V); {left_out} rows into, out of or within τ after 0 V holds left out",
             rows[worst_r][0], rows[worst_r][5]
         );
         assert!(
@@ -523,6 +601,7 @@ fn switching_pd_lqr_smc_flc_in_realtime_keeps_the_robot_up_without_a_voltage_ste
             rows[worst_r][0]
         );
     }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -613,12 +692,19 @@ fn non_finite_voltage_commands_are_rejected_and_the_plant_goes_on() {
 #[test]
 fn a_realtime_plant_holds_a_tilted_start_until_the_first_command() {
     let _serial = serial();
+    // A machine stall while the controller catches the lean can drop the robot (as in the
+    // switching test): such an attempt is repeated.
+    until_conclusive("the catch after the hold", hold_attempt);
+}
+
+fn hold_attempt(attempt: u32) -> Result<(), Inconclusive> {
     const TILT_RAD: f64 = 0.05;
+    const LEAN_LIMIT_RAD: f64 = 0.2;
     // Free, a 0.05 rad lean falls past the fall limit well within this.
     const CONTROLLER_LATE: Duration = Duration::from_millis(1500);
-    // Domain 178: this test's own (the brief's range for new tests, 170–189).
-    let domain = 178;
-    let dir = scratch("hold");
+    // Domains 178–180: this test's own (the brief's range for new tests, 170–189).
+    let domain = 178 + attempt as u16;
+    let dir = scratch(&format!("hold-{attempt}"));
     let csv = dir.join("plant.csv");
     let args = plant_args(&csv, &[&format!("initial_state.tilt_rad:={TILT_RAD}")]);
     let mut plant = spawn_node("plant_sim", &dir, domain, &refs(&args));
@@ -652,10 +738,21 @@ fn a_realtime_plant_holds_a_tilted_start_until_the_first_command() {
     // ... and the controller catches it from there.
     let worst_rad = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
     eprintln!("largest lean after the hold: {worst_rad:.4} rad");
-    assert!(worst_rad < 0.2, "the robot leaned to {worst_rad} rad");
+    if worst_rad >= LEAN_LIMIT_RAD {
+        let (stall_at_s, stall_s) = longest_stall_before_fall(&rows, LEAN_LIMIT_RAD);
+        let what = format!(
+            "the robot leaned to {worst_rad} rad; longest stall before that {:.0} ms at t = {stall_at_s:.3} s",
+            stall_s * 1e3
+        );
+        if stall_s >= STALL_S {
+            return Err(Inconclusive(what));
+        }
+        panic!("{what}");
+    }
     let summary = plant.stdout();
     assert!(
         summary.contains("initial state held"),
         "plant_sim stdout:\n{summary}"
     );
+    Ok(())
 }
