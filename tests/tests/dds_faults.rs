@@ -144,22 +144,29 @@ fn until_conclusive(what: &str, attempt: impl Fn(u32) -> Result<(), Inconclusive
     );
 }
 
-/// The longest gap between consecutive CSV rows up to the first row with |tilt| ≥ `limit_rad`
-/// (all rows if none): `(t before the gap, gap)`, s. A realtime plant that was not scheduled
-/// skips the periods it missed, so a gap is a stretch in which nobody closed the loop.
-fn longest_stall_before_fall(rows: &[[f64; 6]], limit_rad: f64) -> (f64, f64) {
+/// The plant's watchdog time: a longer gap in its rows is a loop the machine opened.
+const STALL_S: f64 = 0.05;
+
+/// The verdict on a run that went wrong (`what`): inconclusive when a stall of at least
+/// [`STALL_S`] came before the first row with |tilt| ≥ `limit_rad` (all rows if none); a
+/// failure otherwise. A realtime plant that was not scheduled skips the periods it missed, so a
+/// gap between rows is a stretch in which nobody closed the loop.
+fn fell_after_a_stall(rows: &[[f64; 6]], limit_rad: f64, what: &str) -> Inconclusive {
     let fall = rows
         .iter()
         .position(|r| r[3].abs() >= limit_rad)
         .unwrap_or(rows.len());
-    rows[..fall]
+    let (stall_at_s, stall_s) = rows[..fall]
         .windows(2)
         .map(|w| (w[0][0], w[1][0] - w[0][0]))
-        .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
+        .fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    let what = format!(
+        "{what}; longest stall before the fall {:.0} ms at t = {stall_at_s:.3} s",
+        stall_s * 1e3
+    );
+    assert!(stall_s >= STALL_S, "{what}");
+    Inconclusive(what)
 }
-
-/// The plant's watchdog time: a longer gap in its rows is a loop the machine opened.
-const STALL_S: f64 = 0.05;
 
 #[test]
 fn killing_the_controller_makes_the_plant_zero_the_voltage_within_the_watchdog_period() {
@@ -495,16 +502,11 @@ fn switching_attempt(attempt: u32) -> Result<(), Inconclusive> {
     let first = rows.iter().position(|r| r[5] != 0.0).expect("no command");
     let max_tilt = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
     if trouble.is_some() || max_tilt >= TILT_LIMIT_RAD {
-        let (stall_at_s, stall_s) = longest_stall_before_fall(&rows, TILT_LIMIT_RAD);
         let what = format!(
-            "|tilt| reached {max_tilt:.3} rad; {}; longest stall before the fall {:.0} ms at t = {stall_at_s:.3} s",
-            trouble.as_deref().unwrap_or("statuses fine"),
-            stall_s * 1e3
+            "|tilt| reached {max_tilt:.3} rad; {}",
+            trouble.as_deref().unwrap_or("statuses fine")
         );
-        if stall_s >= STALL_S {
-            return Err(Inconclusive(what));
-        }
-        panic!("{what}");
+        return Err(fell_after_a_stall(&rows, TILT_LIMIT_RAD, &what));
     }
     assert!(rows.iter().flatten().all(|v| v.is_finite()));
 
@@ -739,15 +741,8 @@ fn hold_attempt(attempt: u32) -> Result<(), Inconclusive> {
     let worst_rad = rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
     eprintln!("largest lean after the hold: {worst_rad:.4} rad");
     if worst_rad >= LEAN_LIMIT_RAD {
-        let (stall_at_s, stall_s) = longest_stall_before_fall(&rows, LEAN_LIMIT_RAD);
-        let what = format!(
-            "the robot leaned to {worst_rad} rad; longest stall before that {:.0} ms at t = {stall_at_s:.3} s",
-            stall_s * 1e3
-        );
-        if stall_s >= STALL_S {
-            return Err(Inconclusive(what));
-        }
-        panic!("{what}");
+        let what = format!("the robot leaned to {worst_rad} rad");
+        return Err(fell_after_a_stall(&rows, LEAN_LIMIT_RAD, &what));
     }
     let summary = plant.stdout();
     assert!(
