@@ -7,6 +7,14 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n== %s\n' "$*"; }
 
+step "self-contained: nothing reads or points to a ../shared beside the checkout"
+# A path into it, or the folder's name as a string literal (a path built as parent / "shared").
+outside="\\.\\./shared|shared/(reference|fixtures|paper)|[\"']shared[\"']"
+if git grep -n -I -E "$outside" -- . ':!bags' ':!tests/run.sh'; then
+    echo "the lines above depend on or point to files outside the repository" >&2
+    exit 1
+fi
+
 step "formatting"
 cargo fmt --all -- --check
 

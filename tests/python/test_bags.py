@@ -13,7 +13,7 @@ rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
 from ruamel.yaml import YAML  # noqa: E402  (a dependency of rosbags)
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-FIXTURES = REPO.parent / "shared" / "fixtures" / "rosbag2-jazzy"
+FIXTURES = REPO / "tests" / "fixtures" / "rosbag2-jazzy"
 
 
 def metadata_counts(bag: pathlib.Path) -> dict:

@@ -11,7 +11,7 @@ fn balancebot(args: &[&str]) -> std::process::Output {
 }
 
 fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/rosbag2-jazzy")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/rosbag2-jazzy")
 }
 
 #[test]

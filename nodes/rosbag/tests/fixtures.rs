@@ -1,4 +1,4 @@
-//! The bags rosbag2 itself wrote (shared fixtures): every one opens, lists its topics with the
+//! The bags rosbag2 itself wrote (vendored in tests/fixtures/rosbag2-jazzy): every one opens, lists its topics with the
 //! counts of its MCAP statistics, and every message decodes with the bag's own schema.
 
 use rosbag::Bag;
@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 fn fixtures() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/rosbag2-jazzy")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/rosbag2-jazzy")
 }
 
 fn counts(path: &str) -> Vec<(String, String, u64)> {
