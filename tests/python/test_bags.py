@@ -12,6 +12,8 @@ rosbags_rosbag2 = pytest.importorskip("rosbags.rosbag2")
 rosbags_highlevel = pytest.importorskip("rosbags.highlevel")
 from ruamel.yaml import YAML  # noqa: E402  (a dependency of rosbags)
 
+import rosbag2_jazzy  # noqa: E402
+
 REPO = pathlib.Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "tests" / "fixtures" / "rosbag2-jazzy"
 
@@ -27,6 +29,63 @@ def sim_bag(balancebot, tmp_path_factory):
     bag = tmp_path_factory.mktemp("bags") / "sim-run"
     balancebot("sim", "--controller", "lqr", "--bag", bag)
     return bag
+
+
+def rosbag2_records(mcap_file: pathlib.Path):
+    """The `rosbag2` record's serialized_metadata and the channels' offered_qos_profiles texts."""
+    with open(mcap_file, "rb") as f:
+        reader = mcap_reader.make_reader(f)
+        records = [m.metadata["serialized_metadata"] for m in reader.iter_metadata() if m.name == "rosbag2"]
+        channels = {c.topic: c.metadata.get("offered_qos_profiles", "") for c in reader.get_summary().channels.values()}
+    return records, channels
+
+
+def assert_jazzy_reads(bag: pathlib.Path):
+    """metadata.yaml, every file's `rosbag2` record and every channel's QoS text decode as
+    Jazzy's rosbag2 decodes them (`ros2 bag info/play/reindex`)."""
+    meta = rosbag2_jazzy.read_metadata_file((bag / "metadata.yaml").read_text())
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["ros_distro"] == "jazzy"
+    assert [f["path"] for f in meta["files"]] == meta["relative_file_paths"]
+    assert sum(f["message_count"] for f in meta["files"]) == meta["message_count"]
+    assert sum(t["message_count"] for t in meta["topics"]) == meta["message_count"]
+    for relative in meta["relative_file_paths"]:
+        records, channels = rosbag2_records(bag / relative)
+        assert len(records) == 1, f"{relative}: {len(records)} rosbag2 records"
+        rosbag2_jazzy.read_serialized_metadata(records[0])
+        for topic in meta["topics"]:
+            assert topic["offered_qos_profiles"], f"{topic['name']}: no QoS profile"
+            # the channel's text (a string, as MCAP metadata is) holds the same profiles
+            from_channel = rosbag2_jazzy.decode_qos_text(channels[topic["name"]], 9, topic["name"])
+            assert from_channel == topic["offered_qos_profiles"], topic["name"]
+    return meta
+
+
+def test_sim_bag_metadata_reads_as_jazzy_rosbag2_reads_it(sim_bag):
+    meta = assert_jazzy_reads(sim_bag)
+    assert meta["topics"][0]["type_description_hash"].startswith("RIHS01_")
+
+
+def test_recovered_bag_metadata_reads_as_jazzy_rosbag2_reads_it(balancebot, sim_bag, tmp_path):
+    out = tmp_path / "recovered"
+    balancebot("bag", "recover", sim_bag, "--output", out)
+    assert_jazzy_reads(out)
+
+
+@pytest.mark.parametrize("name", ["talker", "bag_with_topics_and_service_events"])
+def test_the_walk_reads_what_rosbag2_itself_wrote(name):
+    """The walk against rosbag2's own files (v4 and v8): it accepts what rosbag2 writes ..."""
+    meta = rosbag2_jazzy.read_metadata_file((FIXTURES / name / "metadata.yaml").read_text())
+    assert meta["topics"] and meta["message_count"] > 0
+
+
+def test_the_walk_refuses_what_jazzy_refuses():
+    """... and refuses what Jazzy's decoder throws on: a v9 QoS given as a string, a missing key."""
+    good = (FIXTURES / "talker" / "metadata.yaml").read_text()
+    as_v9 = good.replace("version: 4", "version: 9")
+    with pytest.raises(rosbag2_jazzy.Rosbag2DecodeError, match="offered_qos_profiles: expected a YAML sequence"):
+        rosbag2_jazzy.read_metadata_file(as_v9)
+    with pytest.raises(rosbag2_jazzy.Rosbag2DecodeError, match="storage_identifier: missing"):
+        rosbag2_jazzy.read_metadata_file(good.replace("storage_identifier: mcap", "storage: mcap"))
 
 
 def test_mcap_reader_decodes_every_message(sim_bag):

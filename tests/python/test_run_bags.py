@@ -8,7 +8,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from test_bags import metadata_counts
+from test_bags import assert_jazzy_reads, metadata_counts
 
 mcap_reader = pytest.importorskip("mcap.reader")
 mcap_ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
@@ -38,6 +38,11 @@ def run_bag(balancebot, tmp_path_factory):
             else:
                 os.environ[key] = value
     return bag
+
+
+def test_run_bag_metadata_reads_as_jazzy_rosbag2_reads_it(run_bag):
+    """The recorder's bag (the one `balancebot run` writes) passes Jazzy's metadata decoder."""
+    assert_jazzy_reads(run_bag)
 
 
 def test_run_bag_records_every_topic(run_bag):

@@ -1,8 +1,12 @@
 //! metadata.yaml (`rosbag2_bagfile_information`, version 9) and the `rosbag2` MCAP metadata
 //! record, which holds the same document without its top-level key.
 
+use crate::qos::Qos;
 use serde::Serialize;
 use std::collections::BTreeMap;
+
+/// The bag format version written: Jazzy's.
+pub const VERSION: u32 = 9;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Nanoseconds {
@@ -20,7 +24,11 @@ pub struct TopicMetadata {
     #[serde(rename = "type")]
     pub type_name: String,
     pub serialization_format: String,
-    pub offered_qos_profiles: String,
+    /// A YAML *sequence* of QoS maps: rosbag2 reads version ≥ 9 with
+    /// `decode_for_version<std::vector<rclcpp::QoS>>`, which refuses anything but a sequence
+    /// (versions 4–8 held a YAML string here; the MCAP channel metadata still does, because
+    /// MCAP metadata maps strings to strings).
+    pub offered_qos_profiles: Vec<Qos>,
     pub type_description_hash: String,
 }
 

@@ -1,9 +1,10 @@
 //! QoS profiles as rosbag2 stores them: a YAML list, string enums in Jazzy (v9), integers before.
 
+use serde::Serialize;
 use serde_yaml_ng::Value as Yaml;
 
 /// `{sec, nsec}` as rosbag2 writes durations; "infinite" is rmw's `9223372036.854775807 s`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct QosDuration {
     pub sec: u64,
     pub nsec: u64,
@@ -17,8 +18,9 @@ impl QosDuration {
 }
 
 /// One offered QoS profile. Enum fields hold the Jazzy string names (`reliable`,
-/// `best_effort`, `volatile`, `transient_local`, `keep_last`, `unknown`, …).
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// `best_effort`, `volatile`, `transient_local`, `keep_last`, `unknown`, …). Serialized, it is
+/// the map that metadata.yaml version 9 holds for each profile, fields in rosbag2's order.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Qos {
     pub history: String,
     pub depth: u64,
@@ -65,7 +67,8 @@ impl Qos {
     }
 }
 
-/// The YAML list text rosbag2 v9 stores in both the channel metadata and metadata.yaml.
+/// The YAML list text rosbag2 stores in an MCAP channel's `offered_qos_profiles` (metadata.yaml
+/// version 9 holds the same list as a YAML sequence, see [`crate::metadata`]).
 pub fn to_yaml(profiles: &[Qos]) -> String {
     let duration = |name: &str, d: QosDuration| {
         format!("  {name}:\n    sec: {}\n    nsec: {}\n", d.sec, d.nsec)

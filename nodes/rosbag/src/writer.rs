@@ -3,8 +3,10 @@
 //!
 //! Each file has profile `ros2`, `ros2msg` schemas, `cdr` channels with `offered_qos_profiles`
 //! and `topic_type_hash`, zstd chunks, message indexes, statistics and a summary, and at the
-//! end the `rosbag2` metadata record. The QoS text of a topic is made once and written both to
-//! its channel and to metadata.yaml, because readers (rosbags) compare the two.
+//! end the `rosbag2` metadata record. A topic's QoS profiles are made once and written to its
+//! channel as YAML text (MCAP metadata maps strings to strings) and to metadata.yaml and the
+//! `rosbag2` record as a YAML sequence (what Jazzy's rosbag2 requires of a version 9 bag), the
+//! same profiles in both, because readers (rosbags) compare the two.
 //!
 //! Durability: a chunk is closed and handed to the OS when it reaches
 //! [`WriterOptions::chunk_size`], after [`WriterOptions::flush_interval`] of wall time, or after
@@ -69,7 +71,8 @@ pub struct TopicSpec {
     pub type_name: String,
     pub schema_encoding: String,
     pub schema_text: String,
-    /// The `offered_qos_profiles` YAML text, written verbatim in both places.
+    /// The `offered_qos_profiles` YAML text of the channel, verbatim; metadata.yaml holds the
+    /// same profiles parsed, as a sequence.
     pub qos_text: String,
     /// `RIHS01_…` or empty.
     pub type_hash: String,
@@ -414,7 +417,7 @@ impl BagWriter {
     fn bag_metadata(&self) -> BagMetadata {
         let (start, end) = self.time_range.unwrap_or((0, 0));
         BagMetadata {
-            version: 9,
+            version: crate::metadata::VERSION,
             storage_identifier: "mcap".into(),
             duration: Nanoseconds {
                 nanoseconds: end - start,
@@ -431,7 +434,8 @@ impl BagWriter {
                         name: t.spec.name.clone(),
                         type_name: t.spec.type_name.clone(),
                         serialization_format: "cdr".into(),
-                        offered_qos_profiles: t.spec.qos_text.clone(),
+                        // the same profiles as the channel's text (rosbags compares the two)
+                        offered_qos_profiles: qos::parse(&t.spec.qos_text).unwrap_or_default(),
                         type_description_hash: t.spec.type_hash.clone(),
                     },
                     message_count: t.message_count,
