@@ -190,3 +190,51 @@ def test_rosbags_written_trajectory_gives_independent_metrics(balancebot, tmp_pa
             assert row["settling_time_s"] == pytest.approx(stamps[outside[-1]], abs=1e-9)
     volt_row = by_signal["voltage"]
     assert volt_row["peak_abs_voltage_v"] == pytest.approx(np.abs(v).max(), rel=1e-12)
+
+
+def write_imu_bag(path, topics, t, pitch):
+    """A bag as `ros2 bag record /imu` writes it on a robot: sensor_msgs/msg/Imu and nothing else."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    Imu = store.types["sensor_msgs/msg/Imu"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Quaternion = store.types["geometry_msgs/msg/Quaternion"]
+    Vector3 = store.types["geometry_msgs/msg/Vector3"]
+    zero = Vector3(x=0.0, y=0.0, z=0.0)
+    cov = np.zeros(9)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = [writer.add_connection(topic, Imu.__msgtype__, typestore=store) for topic in topics]
+        for ti, p in zip(t, pitch):
+            ns = int(round(ti * 1e9))
+            header = Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="imu_link")
+            # a rotation of p about the body y axis (REP-103 pitch)
+            q = Quaternion(x=0.0, y=float(np.sin(p / 2)), z=0.0, w=float(np.cos(p / 2)))
+            msg = Imu(header=header, orientation=q, orientation_covariance=cov, angular_velocity=zero,
+                      angular_velocity_covariance=cov, linear_acceleration=zero,
+                      linear_acceleration_covariance=cov)
+            for connection in connections:
+                writer.write(connection, ns, store.serialize_cdr(msg, Imu.__msgtype__))
+
+
+def test_analyze_takes_the_pitch_of_the_one_imu_of_a_hardware_bag(balancebot, tmp_path):
+    t = np.arange(0, 5 + 0.0025, 0.005)
+    pitch = 0.08 * np.exp(-1.5 * t) * np.sin(5 * t)
+    bag = tmp_path / "robot-bag"
+    write_imu_bag(bag, ["/imu"], t, pitch)
+    proc = balancebot("analyze", "--format", "json", bag)
+    assert "--theta /imu:pitch" in proc.stderr, proc.stderr
+    rows = json.loads(proc.stdout)
+    assert [r["signal"] for r in rows] == ["theta"]
+    p = int(np.argmax(np.abs(pitch)))
+    assert rows[0]["peak_deviation"] == pytest.approx(pitch[p], rel=1e-9)
+    assert rows[0]["upper_limit"] == pytest.approx(pitch.max(), rel=1e-9)
+    assert rows[0]["lower_limit"] == pytest.approx(pitch.min(), rel=1e-9)
+    # Two IMUs: no guess, but the error names the flag that chooses one.
+    two = tmp_path / "two-imus"
+    write_imu_bag(two, ["/imu", "/imu_raw"], t, pitch)
+    proc = balancebot("analyze", two, check=False)
+    assert proc.returncode == 1
+    assert "--theta /imu:pitch" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr

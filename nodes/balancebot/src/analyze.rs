@@ -76,7 +76,14 @@ pub struct AnalyzeOptions {
     /// Disturbance onset, s after the first sample; default: the bag's provenance, else 0.
     pub t0_s: Option<f64>,
     pub voltage_limit_v: Option<f64>,
+    /// The signals are the defaults (the user named none): a bag that has none of their
+    /// topics but exactly one `sensor_msgs/msg/Imu` topic, as `ros2 bag record` writes on a
+    /// robot, gets the pitch of that IMU as θ, said on stderr.
+    pub imu_fallback: bool,
 }
+
+/// The message type whose orientation gives θ when a bag has no `/state`.
+pub const IMU_TYPE: &str = "sensor_msgs/msg/Imu";
 
 impl Default for AnalyzeOptions {
     fn default() -> Self {
@@ -97,6 +104,7 @@ impl Default for AnalyzeOptions {
             time: TimeSource::Header,
             t0_s: None,
             voltage_limit_v: None,
+            imu_fallback: true,
         }
     }
 }
@@ -236,6 +244,32 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
         })
         .collect();
     if found.is_empty() {
+        let imus: Vec<&str> = contents
+            .topics
+            .iter()
+            .filter(|t| t.type_name == IMU_TYPE)
+            .map(|t| t.name.as_str())
+            .collect();
+        if options.imu_fallback
+            && let [imu] = imus.as_slice()
+        {
+            let theta = format!("{imu}:pitch");
+            eprintln!(
+                "balancebot analyze: {}: no /state; analysing the pitch of its {IMU_TYPE} topic as θ (--theta {theta})",
+                path.display()
+            );
+            let fallback = AnalyzeOptions {
+                signals: vec![SignalSpec::parse(
+                    "theta",
+                    "rad",
+                    SignalKind::Response,
+                    &theta,
+                )?],
+                imu_fallback: false,
+                ..options.clone()
+            };
+            return analyze_bag(path, &fallback);
+        }
         let topics: Vec<String> = contents
             .topics
             .iter()
@@ -243,8 +277,12 @@ pub fn analyze_bag(path: &Path, options: &AnalyzeOptions) -> Result<Vec<SignalRe
             .collect();
         let mut wanted: Vec<&str> = options.signals.iter().map(|s| s.topic.as_str()).collect();
         wanted.dedup();
+        let hint = match imus.as_slice() {
+            [] => "; name the signals with --theta TOPIC:FIELD (and --x, --voltage), e.g. --theta /imu:pitch for the pitch of an IMU".to_string(),
+            [first, ..] => format!("; choose one IMU with --theta {first}:pitch"),
+        };
         return Err(format!(
-            "{}: none of the topics {} is in the bag; it has: {}",
+            "{}: none of the topics {} is in the bag; it has: {}{hint}",
             path.display(),
             wanted.join(", "),
             if topics.is_empty() {

@@ -184,9 +184,10 @@ enum Command {
         #[arg(required = true, value_name = "BAG")]
         bags: Vec<PathBuf>,
         /// Tilt signal as TOPIC:FIELD; `pitch` takes the pitch of an Imu's orientation
-        /// (e.g. `/imu:pitch`).
-        #[arg(long, default_value = "/state:tilt", value_name = "TOPIC:FIELD")]
-        theta: String,
+        /// (e.g. `/imu:pitch`). Default `/state:tilt`; a bag without /state but with exactly
+        /// one sensor_msgs/msg/Imu topic (a robot's `ros2 bag record`) gets that IMU's pitch.
+        #[arg(long, value_name = "TOPIC:FIELD")]
+        theta: Option<String>,
         /// Position signal as TOPIC:FIELD.
         #[arg(long, default_value = "/state:position", value_name = "TOPIC:FIELD")]
         x: String,
@@ -593,8 +594,14 @@ fn run(command: Command) -> Result<(), String> {
         } => {
             use balancebot::analyze::{self, SignalKind, SignalSpec};
             let options = analyze::AnalyzeOptions {
+                imu_fallback: theta.is_none(),
                 signals: vec![
-                    SignalSpec::parse("theta", "rad", SignalKind::Response, &theta)?,
+                    SignalSpec::parse(
+                        "theta",
+                        "rad",
+                        SignalKind::Response,
+                        theta.as_deref().unwrap_or("/state:tilt"),
+                    )?,
                     SignalSpec::parse("x", "m", SignalKind::Response, &x)?,
                     SignalSpec::parse("voltage", "V", SignalKind::Voltage, &voltage)?,
                 ],
