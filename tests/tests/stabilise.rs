@@ -71,7 +71,7 @@ fn check(plant: PlantModel, scenario_name: &str) {
             ));
         }
         if let Some(limit) = setup.plant.voltage_limit() {
-            let peak_v = run.metrics.voltage.peak_abs_voltage_v;
+            let peak_v = run.measured().unwrap().voltage.peak_abs_voltage_v;
             if peak_v > limit + 1e-12 {
                 failures.push(format!(
                     "{label}: applied {peak_v} V beyond the {limit} V limit"

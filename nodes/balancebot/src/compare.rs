@@ -18,7 +18,7 @@ use crate::metrics::{ResponseMetrics, SettlingBand};
 use crate::model;
 use crate::plot::{self, Chart, Series};
 use crate::report::{self, Format, PaperRow};
-use crate::scenario::{self, Run};
+use crate::scenario::{self, Run, RunMetrics};
 use crate::setup::{self, Choices, Setup};
 use controller::config::Strategy;
 use controller::lqr::{self, LqrMode};
@@ -182,7 +182,13 @@ pub fn run_controllers(
                 launch::launch(setup, &options)
             }
         };
-        let run = match run {
+        // a comparison is of metrics: a run without them (a duration that ends before the
+        // disturbance's onset) stops it here, before any report is written
+        let checked = run.and_then(|run| {
+            let measured = run.measured().map(|_| ());
+            measured.map(|()| run)
+        });
+        let run = match checked {
             Ok(run) => run,
             Err(e) => {
                 bar.abandon();
@@ -195,6 +201,13 @@ pub fn run_controllers(
     }
     bar.finish_and_clear();
     Ok((runs, wall_times))
+}
+
+/// The metrics of a run of a comparison: [`run_controllers`] has checked that every run has them.
+fn metrics_of(run: &Run) -> &RunMetrics {
+    run.metrics
+        .as_ref()
+        .expect("run_controllers returns measured runs only")
 }
 
 /// Runs the comparison and writes the report folder.
@@ -250,8 +263,8 @@ pub enum TableSignal {
 impl TableSignal {
     fn metrics(self, run: &Run) -> &ResponseMetrics {
         match self {
-            TableSignal::Position => &run.metrics.position,
-            TableSignal::Tilt => &run.metrics.tilt,
+            TableSignal::Position => &metrics_of(run).position,
+            TableSignal::Tilt => &metrics_of(run).tilt,
         }
     }
 
@@ -607,14 +620,14 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
     let drifting: Vec<Strategy> = tilt_only
         .iter()
         .copied()
-        .filter(|s| run_of(*s).is_some_and(|r| r.metrics.position.settling_time_s.is_none()))
+        .filter(|s| run_of(*s).is_some_and(|r| metrics_of(r).position.settling_time_s.is_none()))
         .collect();
     if !drifting.is_empty() {
         let names: Vec<String> = drifting.iter().map(|s| s.name().to_uppercase()).collect();
         let ends: Vec<String> = drifting
             .iter()
             .filter_map(|s| run_of(*s))
-            .map(|r| cm(r.metrics.position.steady_state_error))
+            .map(|r| cm(metrics_of(r).position.steady_state_error))
             .collect();
         let papers: Vec<String> = drifting
             .iter()
@@ -625,7 +638,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
             "{} regulate θ alone, as in the paper (no outer position loop), so nothing brings x back after the push: x ends the run at {} (mean of the last {} s) and never settles, where Table 4 gives settling times of {} and no steady-state error.",
             list_and(&names),
             list_and(&ends),
-            trim(runs[0].metrics.position.options.steady_state_window_s),
+            trim(metrics_of(&runs[0]).position.options.steady_state_window_s),
             list_and(&papers)
         ));
     } else if tilt_only.is_empty() {
@@ -667,7 +680,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
     let k_text = k.iter().map(|v| sig(*v, 4)).collect::<Vec<_>>().join(", ");
     if let (Some(p), Some(run)) = (slowest(&poles), run_of(Strategy::Lqr)) {
         let tau = 1.0 / p.re.abs();
-        let x = &run.metrics.position;
+        let x = &metrics_of(run).position;
         let paper = paper_value(table4, "settling time", column(Strategy::Lqr))
             .map(|v| format!("{} s", trim(v)))
             .unwrap_or_default();
@@ -697,7 +710,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
     let roots = cubic_roots([smc.k1, smc.k2, smc.k3, smc.k4]);
     if let (Some(p), Some(run)) = (slowest(&roots), run_of(Strategy::Smc)) {
         let tau = 1.0 / p.re.abs();
-        let theta = &run.metrics.tilt;
+        let theta = &metrics_of(run).tilt;
         let paper = paper_value(table5, "settling time", column(Strategy::Smc))
             .map(|v| format!("{} s", trim(v)))
             .unwrap_or_default();
@@ -772,14 +785,14 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
 
     // 6. the settling band and rise time
     if let Some(first) = runs.first() {
-        let options = &first.metrics.tilt.options;
+        let options = &metrics_of(first).tilt.options;
         let band = match options.settling_band {
             SettlingBand::FractionOfPeak(f) => format!(
                 "within {} % of its own peak deviation (e.g. ±{} rad for {}'s θ, ±{} for its x)",
                 trim(f * 100.0),
-                sig(first.metrics.tilt.settling_band, 2),
+                sig(metrics_of(first).tilt.settling_band, 2),
                 first.label().to_uppercase(),
-                cm(first.metrics.position.settling_band)
+                cm(metrics_of(first).position.settling_band)
             ),
             SettlingBand::Absolute(a) => format!("within ±{} of zero (signal units)", trim(a)),
         };
@@ -802,7 +815,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
         .iter()
         .filter_map(|s| run_of(*s).map(|r| (s, r)))
         .map(|(s, r)| {
-            let t = &r.metrics.tilt;
+            let t = &metrics_of(r).tilt;
             format!(
                 "{} {}/{} rad (paper {}/{})",
                 s.name().to_uppercase(),
@@ -845,7 +858,7 @@ pub fn differences(setup: &Setup, runs: &[Run]) -> Result<Vec<String>, String> {
             format!(
                 "{} {} V",
                 r.label().to_uppercase(),
-                sig(r.metrics.voltage.peak_abs_voltage_v, 2)
+                sig(metrics_of(r).voltage.peak_abs_voltage_v, 2)
             )
         })
         .collect();

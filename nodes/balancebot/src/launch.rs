@@ -441,7 +441,7 @@ pub fn launch(setup: &Setup, options: &LaunchOptions) -> Result<Run, String> {
     })?;
     let trajectory =
         crate::runner::Trajectory::from_csv(&text, &trajectory_path.display().to_string())?;
-    let metrics = scenario::measure(&trajectory, onset_s, setup.plant.voltage_limit())?;
+    let metrics = scenario::measure(&trajectory, onset_s, setup.plant.voltage_limit());
     Ok(Run {
         strategy: Some(options.strategy),
         trajectory,

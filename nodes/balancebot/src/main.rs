@@ -39,7 +39,9 @@ enum Command {
     /// Run a scenario in-process (lockstep, deterministic) and print the metric table.
     Sim {
         /// Control law, `all` for the four-controller comparison, or `open-loop` to apply the
-        /// voltages of --input-csv.
+        /// voltages of --input-csv (system identification: with no --scenario the plant starts
+        /// upright and gets that input and nothing else; name a scenario to add its initial
+        /// state and disturbance).
         #[arg(long, value_enum, default_value = "lqr")]
         controller: ControllerChoice,
         #[command(flatten)]
@@ -271,6 +273,10 @@ enum BagCommand {
         output: Option<PathBuf>,
     },
 }
+
+/// The scenario of `sim --controller open-loop` unless one is named: upright start, no
+/// disturbance, so the plant gets the input table and nothing else.
+const OPEN_LOOP_SCENARIO: &str = "quiet";
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum ControllerChoice {
@@ -523,7 +529,13 @@ fn run(command: Command) -> Result<(), String> {
             format,
             bag,
         } => {
-            let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
+            let mut choices = config.choices();
+            // System identification applies the input table and nothing else: the default
+            // scenario's push would be added on top of it unseen.
+            if controller == ControllerChoice::OpenLoop && choices.scenario.is_none() {
+                choices.scenario = Some(OPEN_LOOP_SCENARIO.to_string());
+            }
+            let setup = setup::load(&choices).map_err(|e| e.to_string())?;
             let strategies: Vec<Option<controller::config::Strategy>> = match controller {
                 ControllerChoice::Pd => vec![Some(controller::config::Strategy::Pd)],
                 ControllerChoice::Lqr => vec![Some(controller::config::Strategy::Lqr)],
@@ -574,12 +586,16 @@ fn run(command: Command) -> Result<(), String> {
                     } else {
                         directory.clone()
                     };
-                    let scenario = config.scenario.as_deref().unwrap_or("paper-impulse");
-                    balancebot::bag_record::record_run(&directory, &setup, &run, scenario)?;
+                    balancebot::bag_record::record_run(&directory, &setup, &run, &setup.scenario)?;
                 }
                 runs.push(run);
             }
             print!("{}", report::render(&setup, &runs, format)?);
+            if format != report::Format::Markdown {
+                for note in report::not_measured(&runs) {
+                    eprintln!("balancebot sim: {note}");
+                }
+            }
             Ok(())
         }
         Command::Analyze {

@@ -1,7 +1,7 @@
 //! Metric tables of runs (markdown, CSV, JSON), beside the paper's Tables 4 and 5.
 
 use crate::metrics::{self, ResponseMetrics, ResponseOptions, StepInfoOptions};
-use crate::scenario::Run;
+use crate::scenario::{Run, RunMetrics};
 use crate::setup::Setup;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -132,11 +132,14 @@ fn rows(m: &ResponseMetrics, signal: Signal) -> Vec<(String, Option<f64>)> {
     ]
 }
 
-fn signal_metrics(run: &Run, signal: Signal) -> &ResponseMetrics {
+/// A run with its metrics.
+type Measured<'a> = (&'a Run, &'a RunMetrics);
+
+fn signal_metrics(metrics: &RunMetrics, signal: Signal) -> &ResponseMetrics {
     if signal.key == "x" {
-        &run.metrics.position
+        &metrics.position
     } else {
-        &run.metrics.tilt
+        &metrics.tilt
     }
 }
 
@@ -150,10 +153,13 @@ fn header(setup: &Setup) -> String {
     )
 }
 
-fn markdown(setup: &Setup, runs: &[Run]) -> String {
+fn markdown(setup: &Setup, runs: &[Measured<'_>]) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "{}\n", header(setup));
-    let comparison = runs.len() == 4 && runs.iter().all(|r| r.strategy.is_some());
+    if runs.is_empty() {
+        return out;
+    }
+    let comparison = runs.len() == 4 && runs.iter().all(|(r, _)| r.strategy.is_some());
     for (signal, paper, number) in [(POSITION, &PAPER_TABLE_4, 4), (TILT, &PAPER_TABLE_5, 5)] {
         if comparison {
             let _ = writeln!(
@@ -164,12 +170,12 @@ fn markdown(setup: &Setup, runs: &[Run]) -> String {
         } else {
             let _ = writeln!(out, "{} ({})\n", signal.title, signal.unit);
         }
-        let names: Vec<String> = runs.iter().map(|r| r.label().to_uppercase()).collect();
+        let names: Vec<String> = runs.iter().map(|(r, _)| r.label().to_uppercase()).collect();
         let _ = writeln!(out, "| metric | {} |", names.join(" | "));
         let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
         let per_run: Vec<Vec<(String, Option<f64>)>> = runs
             .iter()
-            .map(|r| rows(signal_metrics(r, signal), signal))
+            .map(|(_, m)| rows(signal_metrics(m, signal), signal))
             .collect();
         for (i, (name, _)) in per_run[0].iter().enumerate() {
             let paper_row = paper.iter().find(|p| name.starts_with(p.metric));
@@ -190,18 +196,18 @@ fn markdown(setup: &Setup, runs: &[Run]) -> String {
         out,
         "| metric | {} |",
         runs.iter()
-            .map(|r| r.label().to_uppercase())
+            .map(|(r, _)| r.label().to_uppercase())
             .collect::<Vec<_>>()
             .join(" | ")
     );
     let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
     let peak: Vec<String> = runs
         .iter()
-        .map(|r| cell(Some(r.metrics.voltage.peak_abs_voltage_v)))
+        .map(|(_, m)| cell(Some(m.voltage.peak_abs_voltage_v)))
         .collect();
     let saturated: Vec<String> = runs
         .iter()
-        .map(|r| cell(Some(r.metrics.voltage.saturated_time_s)))
+        .map(|(_, m)| cell(Some(m.voltage.saturated_time_s)))
         .collect();
     let _ = writeln!(out, "| peak abs voltage (V) | {} |", peak.join(" | "));
     let _ = writeln!(
@@ -212,11 +218,11 @@ fn markdown(setup: &Setup, runs: &[Run]) -> String {
     out
 }
 
-fn csv(runs: &[Run]) -> String {
+fn csv(runs: &[Measured<'_>]) -> String {
     let mut out = String::from("controller,signal,metric,unit,value\n");
-    for run in runs {
+    for &(run, metrics) in runs {
         for signal in [POSITION, TILT] {
-            let m = signal_metrics(run, signal);
+            let m = signal_metrics(metrics, signal);
             let (u, u_s, u2_s, u_s2) = if signal.key == "x" {
                 ("m", "m*s", "m^2*s", "m*s^2")
             } else {
@@ -240,7 +246,7 @@ fn csv(runs: &[Run]) -> String {
                 let _ = writeln!(out, "{},{},{name},{unit},{value}", run.label(), signal.key);
             }
         }
-        let v = &run.metrics.voltage;
+        let v = &metrics.voltage;
         let _ = writeln!(
             out,
             "{},voltage,peak_abs_voltage,V,{}",
@@ -267,11 +273,15 @@ fn json_report(setup: &Setup, runs: &[Run]) -> Result<String, String> {
                 "preset": setup.preset,
                 "scenario": setup.scenario,
                 "disturbance_onset_s": run.disturbance_onset_s,
-                "signals": {
-                    "x": { "unit": "m", "metrics": run.metrics.position },
-                    "theta": { "unit": "rad", "metrics": run.metrics.tilt },
-                    "voltage": { "unit": "V", "metrics": run.metrics.voltage },
+                "signals": match &run.metrics {
+                    Ok(m) => json!({
+                        "x": { "unit": "m", "metrics": m.position },
+                        "theta": { "unit": "rad", "metrics": m.tilt },
+                        "voltage": { "unit": "V", "metrics": m.voltage },
+                    }),
+                    Err(_) => json!({}),
                 },
+                "metrics_not_measured": run.metrics.as_ref().err(),
             })
         })
         .collect();
@@ -283,11 +293,29 @@ pub fn render(setup: &Setup, runs: &[Run], format: Format) -> Result<String, Str
     if runs.is_empty() {
         return Err("no runs to report".into());
     }
+    let measured: Vec<Measured<'_>> = runs
+        .iter()
+        .filter_map(|r| r.metrics.as_ref().ok().map(|m| (r, m)))
+        .collect();
     Ok(match format {
-        Format::Markdown => markdown(setup, runs),
-        Format::Csv => csv(runs),
+        Format::Markdown => {
+            let mut out = markdown(setup, &measured);
+            for note in not_measured(runs) {
+                let _ = writeln!(out, "\n{note}");
+            }
+            out
+        }
+        Format::Csv => csv(&measured),
         Format::Json => json_report(setup, runs)? + "\n",
     })
+}
+
+/// One line per run that has no metrics, saying why (its trajectory is still written).
+pub fn not_measured(runs: &[Run]) -> Vec<String> {
+    runs.iter()
+        .filter_map(|r| r.measured().err())
+        .map(|why| format!("metrics left out: {why}"))
+        .collect()
 }
 
 /// `dir/name.csv` → `dir/name-label.csv`.

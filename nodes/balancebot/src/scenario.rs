@@ -29,13 +29,23 @@ pub struct Run {
     pub trajectory: Trajectory,
     /// When the disturbance starts (metrics are measured from here), s.
     pub disturbance_onset_s: f64,
-    pub metrics: RunMetrics,
+    /// The metrics, or why there are none: a run that ends before its disturbance's onset
+    /// (an open-loop input shorter than the scenario's onset, a duration shorter than it) has
+    /// a trajectory but no window to measure. That is reported, never a failure of the run.
+    pub metrics: Result<RunMetrics, String>,
 }
 
 impl Run {
     /// `pd`, `lqr`, `smc`, `flc` or `open-loop`.
     pub fn label(&self) -> &'static str {
         self.strategy.map(Strategy::name).unwrap_or("open-loop")
+    }
+
+    /// The metrics; an error naming the run when it has none.
+    pub fn measured(&self) -> Result<&RunMetrics, String> {
+        self.metrics
+            .as_ref()
+            .map_err(|why| format!("{}: no metrics: {why}", self.label()))
     }
 }
 
@@ -75,7 +85,7 @@ pub fn execute(
         (None, Some(inputs)) => runner::run_open_loop(&mut simulator, inputs, disturbance.as_ref()),
         (None, None) => return Err("an open-loop run needs an input table".into()),
     };
-    let metrics = measure(&trajectory, onset_s, setup.plant.voltage_limit())?;
+    let metrics = measure(&trajectory, onset_s, setup.plant.voltage_limit());
     Ok(Run {
         strategy,
         trajectory,

@@ -180,6 +180,122 @@ fn bad_open_loop_input_is_named() {
     assert!(e.contains("no column `t`"), "{e}");
 }
 
+/// `t,x,x_dot,theta,theta_dot,voltage` rows of a trajectory CSV.
+fn trajectory_rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x,x_dot,theta,theta_dot,voltage"));
+    lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// An input table of `seconds` at 1 kHz holding `voltage`.
+fn constant_input(dir: &Path, name: &str, seconds: f64, voltage: f64) -> PathBuf {
+    let rows = (seconds * 1000.0).round() as usize;
+    let mut text = String::from("t,voltage\n");
+    for k in 0..=rows {
+        text.push_str(&format!("{},{voltage}\n", k as f64 * 0.001));
+    }
+    write(dir, name, &text)
+}
+
+#[test]
+fn open_loop_input_shorter_than_the_default_onset_runs_and_writes_its_csv() {
+    let dir = scratch("open-loop-short");
+    let input = constant_input(&dir, "in.csv", 0.5, 0.5);
+    let output = dir.join("out.csv");
+    let out = balancebot(&[
+        "sim",
+        "--controller",
+        "open-loop",
+        "--input-csv",
+        input.to_str().unwrap(),
+        "--output-csv",
+        output.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let rows = trajectory_rows(&output);
+    assert_eq!(rows.len(), 501);
+    assert!(
+        rows.iter().all(|r| r[5] == 0.5),
+        "the input voltage is applied"
+    );
+    // the voltage moved the robot, and the metrics of that response are printed
+    assert!(rows[500][1].abs() > 1e-6, "{:?}", rows[500]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| peak deviation (rad) |"), "{stdout}");
+    // A named scenario whose push starts after the input ends: the CSV, and a note instead of
+    // metrics that have no window.
+    let out = balancebot(&[
+        "sim",
+        "--controller",
+        "open-loop",
+        "--scenario",
+        "paper-impulse",
+        "--input-csv",
+        input.to_str().unwrap(),
+        "--output-csv",
+        output.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(trajectory_rows(&output).len(), 501);
+    assert!(
+        stdout.contains("metrics left out: open-loop: no metrics:")
+            && stdout.contains("onset t0 = 1 s"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn open_loop_applies_the_input_and_nothing_else_unless_a_scenario_is_named() {
+    let dir = scratch("open-loop-long");
+    // Upright and unpowered is an equilibrium: only a push could move the robot.
+    let input = constant_input(&dir, "zero.csv", 3.0, 0.0);
+    let run = |extra: &[&str], name: &str| {
+        let output = dir.join(name);
+        let mut args = vec![
+            "sim",
+            "--controller",
+            "open-loop",
+            "--input-csv",
+            input.to_str().unwrap(),
+            "--output-csv",
+            output.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = balancebot(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        trajectory_rows(&output)
+    };
+    let alone = run(&[], "alone.csv");
+    assert_eq!(alone.len(), 3001);
+    for row in &alone {
+        assert!(
+            row[1..5].iter().all(|v| *v == 0.0),
+            "the robot moved with no input and no push: {row:?}"
+        );
+    }
+    // Named, the paper's push (1.05 N from t = 1 s) is applied on top of the input.
+    let pushed = run(&["--scenario", "paper-impulse"], "pushed.csv");
+    assert!(
+        pushed[999][1..5].iter().all(|v| *v == 0.0),
+        "{:?}",
+        pushed[999]
+    );
+    assert!(pushed[1300][1] > 1e-4, "pushed forward: {:?}", pushed[1300]);
+}
+
 #[test]
 fn runs_are_reproducible_byte_for_byte() {
     let dir = scratch("repro");
