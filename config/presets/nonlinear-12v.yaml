@@ -18,13 +18,13 @@ controller:
     run:                          # read by the controller node only
       design_model: nonlinear          # the linear model the LQR and SMC are designed on
     voltage_limit_v: 12.0
-    pd:                           # the LQR's static gain split into tilt PD + position loop
-      kp: 111.4                   # V/rad
-      kd: 7.918                   # V·s/rad
+    pd:                           # pole placement, tilt loop and a slower position loop (see `tuning`)
+      kp: 142.5                   # V/rad
+      kd: 7.800                   # V·s/rad
       ki: 0.0
       position_loop:
-        kp_rad_per_m: -0.2839
-        kd_rad_s_per_m: -0.3154
+        kp_rad_per_m: -0.2490
+        kd_rad_s_per_m: -0.2664
     lqr:
       mode: weights
       q_diagonal: [1000.0, 0.0, 15.0, 1.0]
@@ -52,3 +52,11 @@ controller:
       position_loop:
         kp_rad_per_m: -0.1
         kd_rad_s_per_m: -0.27
+# How each controller's values were chosen; `balancebot compare` prints this in its report.
+balancebot:
+  ros__parameters:
+    tuning:
+      pd: "pole placement on the linearisation at upright (balancebot model): the tilt loop's pair at ωn = 20 rad/s, ζ = 0.7 (1.45× the open-loop unstable pole, 13.8 rad/s), the position loop's pair 8× slower at ωn = 2.5 rad/s, ζ = 0.8; Ackermann's formula gives K = (−35.48, −37.96, 142.50, 7.800), split as kp = K3, kd = K4 and the position loop K1/kp, K2/kp"
+      lqr: "continuous-time LQR (CARE) on the linearisation at upright with Q = diag(1000, 0, 15, 1), R = 1, chosen by hand so that x returns within 2 s of the paper impulse without saturating the 12 V limit"
+      smc: "surface roots chosen by hand at −25, −12 and −2 rad/s (s³ + 39 s² + 374 s + 600), switching gain 150 V/s (the largest for which the 1 ms Euler step stays stable down to 200 Hz), boundary layer 5, position loop by hand"
+      flc: "PD-like, odd-symmetric rule table; input and output scalings and the position loop chosen by hand for a well-damped response to the paper impulse"

@@ -54,3 +54,11 @@ controller:
       position_loop:              # off, as in the paper
         kp_rad_per_m: 0.0
         kd_rad_s_per_m: 0.0
+# How each controller's values were chosen; `balancebot compare` prints this in its report.
+balancebot:
+  ros__parameters:
+    tuning:
+      pd: "Table 3 as printed (Kp = 2.80, Kd = 0.027; the paper says it placed poles for a quarter-decay response); tilt only, no position loop"
+      lqr: "Table 3's row K1..K4 used as the state-feedback gain, mapped into balancebot's sign convention"
+      smc: "Table 3's surface (K1..K4, δ); the switching gain and reaching term, which the paper does not give, chosen for a stable 1 ms loop"
+      flc: "Table 2's rule table; membership functions and scalings, which the paper does not give, chosen by hand"

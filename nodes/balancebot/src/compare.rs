@@ -909,6 +909,26 @@ fn setup_section(
         utc_timestamp(std::time::SystemTime::now()),
         env!("CARGO_PKG_VERSION")
     );
+    out.push_str(&tuning_section(setup, runs));
+    out
+}
+
+/// How the preset says each controller's values were chosen (its `balancebot.tuning` keys).
+fn tuning_section(setup: &Setup, runs: &[Run]) -> String {
+    let mut out = format!(
+        "\n### How the controllers were tuned (preset `{}`)\n\n",
+        setup.preset
+    );
+    for run in runs {
+        let label = run.label();
+        let how = setup
+            .run
+            .tuning
+            .get(label)
+            .map(String::as_str)
+            .unwrap_or("not stated by the preset (its `balancebot.tuning` has no entry)");
+        let _ = writeln!(out, "- {}: {how}.", label.to_uppercase());
+    }
     out
 }
 

@@ -70,6 +70,10 @@ pub struct RunConfig {
     /// A line saying what the scenario is.
     #[serde(default)]
     pub description: String,
+    /// How the preset's values were chosen, per controller (`pd`, `lqr`, …): a preset says it,
+    /// the comparison report prints it.
+    #[serde(default)]
+    pub tuning: std::collections::BTreeMap<String, String>,
 }
 
 impl Validate for RunConfig {

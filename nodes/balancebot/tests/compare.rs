@@ -129,6 +129,30 @@ fn the_nonlinear_report_explains_the_retuned_plant() {
     assert!(md.contains("saturates the motor at ±12 V"), "{md}");
 }
 
+#[test]
+fn the_default_comparison_compares_four_different_controllers() {
+    let dir = report("nonlinear");
+    for file in ["table4_x.csv", "table5_theta.csv"] {
+        let rows = csv_rows(&dir.join(file));
+        let columns: Vec<Vec<&str>> = [2, 4, 6, 8]
+            .iter()
+            .map(|&c| rows[1..].iter().map(|r| r[c].as_str()).collect())
+            .collect();
+        for i in 0..4 {
+            for j in i + 1..4 {
+                assert_ne!(
+                    columns[i], columns[j],
+                    "{file}: columns {i} and {j} are identical"
+                );
+            }
+        }
+    }
+    // and the report says how each was tuned
+    let md = read(&dir.join("report.md"));
+    assert!(md.contains("- PD: pole placement"), "{md}");
+    assert!(md.contains("- LQR: continuous-time LQR"), "{md}");
+}
+
 fn csv_rows(path: &Path) -> Vec<Vec<String>> {
     read(path)
         .lines()

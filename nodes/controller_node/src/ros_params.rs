@@ -261,7 +261,7 @@ mod tests {
                 .map(|(_, v)| v.clone())
         };
         assert_eq!(get("strategy"), Some(ParameterValue::String("lqr".into())));
-        assert_eq!(get("pd.kp"), Some(ParameterValue::Double(111.4)));
+        assert_eq!(get("pd.kp"), Some(ParameterValue::Double(142.5)));
         assert_eq!(
             get("lqr.q_diagonal"),
             Some(ParameterValue::DoubleArray(vec![1000.0, 0.0, 15.0, 1.0]))
