@@ -2,7 +2,7 @@
 
 The reference model below is written from the paper (eq. 1-2, Table 1) in the paper's own
 coordinates -- angle theta_p from the hanging position, upright at pi -- with the two corrections
-of model-notes.md (voltage term of eq. 2 without 1/r; 1/alpha on the theta_p^2 term of eq. 1).
+of docs/model.md (voltage term of eq. 2 without 1/r; 1/alpha on the theta_p^2 term of eq. 1).
 Only the output is mapped to the project convention (theta = pi - theta_p), so the test also
 checks that mapping. Each zero-order-hold interval of the input is integrated with DOP853 at
 rtol = atol = 1e-12; the simulator's fixed-step RK4 (1 ms) must agree to 1e-6 on every state.
@@ -94,7 +94,7 @@ def reference_trajectory(times, voltages, initial):
 
 
 def test_reference_model_is_consistent_with_model_notes():
-    """The numpy model's Jacobian at upright is model-notes.md's A, B (paper tilt phi)."""
+    """The numpy model's Jacobian at upright is docs/model.md's A, B with the tilt flipped (paper tilt phi)."""
     up = np.array([0.0, 0.0, math.pi, 0.0])
     f0 = np.array(paper_rhs(0, up, 0.0))
     a = np.zeros((4, 4))

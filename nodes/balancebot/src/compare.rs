@@ -932,6 +932,32 @@ fn tuning_section(setup: &Setup, runs: &[Run]) -> String {
     out
 }
 
+/// `repo_path` (e.g. `docs/model.md`) of the balancebot checkout as a path relative to
+/// `from_dir`, so that report.md's links work where the report is: the checkout is the first
+/// folder above the report holding the file (a report under `bags/`), else the checkout the
+/// binary was built from. `None` when neither has it.
+pub fn repo_file(from_dir: &Path, repo_path: &str) -> Option<PathBuf> {
+    let from = std::fs::canonicalize(from_dir).ok()?;
+    let built_from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = from
+        .ancestors()
+        .map(Path::to_path_buf)
+        .chain(std::fs::canonicalize(built_from).ok())
+        .find(|dir| dir.join(repo_path).is_file() && dir.join("Cargo.toml").is_file())?;
+    let target = root.join(repo_path);
+    let common = from
+        .components()
+        .zip(target.components())
+        .take_while(|(a, b)| a == b)
+        .count();
+    let mut relative = PathBuf::new();
+    for _ in from.components().skip(common) {
+        relative.push("..");
+    }
+    relative.extend(target.components().skip(common));
+    Some(relative)
+}
+
 /// Writes report.md, the two CSVs, the plots and the trajectories into `options.out_dir`.
 pub fn write_report(
     setup: &Setup,
@@ -1001,9 +1027,16 @@ pub fn write_report(
     for sentence in &differences {
         let _ = writeln!(md, "- {sentence}");
     }
+    let link = |path: &str| match repo_file(dir, path) {
+        Some(relative) => format!("[`{path}`]({})", relative.display()),
+        None => format!("`{path}` in the balancebot repository"),
+    };
     let _ = writeln!(
         md,
-        "\nThe derivations behind these: the workplace's `shared/reference/model-notes.md`, the README section \"Reproducing the paper\" and `nodes/plant_sim/src/conventions.rs`.\n"
+        "\nThe derivations behind these: {} (the paper's model checked against itself), the README section \"Reproducing the paper\" ({}) and {}.\n",
+        link("docs/model.md"),
+        link("README.md"),
+        link("nodes/plant_sim/src/conventions.rs")
     );
     let _ = writeln!(md, "## Files\n");
     let mut names: Vec<String> = files

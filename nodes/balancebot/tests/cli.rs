@@ -328,7 +328,7 @@ fn runs_are_reproducible_byte_for_byte() {
     );
 }
 
-/// `balancebot model --json` reproduces the eigenvalues that model-notes.md lists for both
+/// `balancebot model --json` reproduces the eigenvalues that docs/model.md lists for both
 /// plants, to 1e-4.
 #[test]
 fn model_json_reproduces_the_eigenvalues_of_the_model_notes() {

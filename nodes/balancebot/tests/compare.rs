@@ -153,6 +153,31 @@ fn the_default_comparison_compares_four_different_controllers() {
     assert!(md.contains("- LQR: continuous-time LQR"), "{md}");
 }
 
+#[test]
+fn every_link_of_the_report_opens_a_file() {
+    for plant in ["paper-linear", "nonlinear"] {
+        let dir = report(plant);
+        let md = read(&dir.join("report.md"));
+        assert!(
+            !md.contains("shared/"),
+            "the report points outside the repository:\n{md}"
+        );
+        let links: Vec<&str> = md
+            .split("](")
+            .skip(1)
+            .filter_map(|rest| rest.split_once(')').map(|(target, _)| target))
+            .collect();
+        assert!(links.iter().any(|l| l.ends_with("docs/model.md")), "{md}");
+        for link in links {
+            let target = dir.join(link);
+            assert!(
+                target.is_file(),
+                "{plant}: report.md links to {link}, which does not open"
+            );
+        }
+    }
+}
+
 fn csv_rows(path: &Path) -> Vec<Vec<String>> {
     read(path)
         .lines()

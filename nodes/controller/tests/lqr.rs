@@ -82,7 +82,7 @@ fn table3_row_as_weights_on_the_table1_model() {
         &[-0.31622777, -25.65713915, 96.49309172, 7.03466108],
         1e-7,
     );
-    // the plant crate's own linearization of the consistent nonlinear model (model-notes.md)
+    // the plant crate's own linearization of the consistent nonlinear model (docs/model.md)
     let model = linearize_upright(&NonlinearPlant::table1());
     let s = solve_gain(&model, &paper_q(), 1.0).unwrap();
     assert_close(&s.k, &[-0.31623, -25.65718, 96.49324, 7.03467], 1e-5);

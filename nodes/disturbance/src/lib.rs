@@ -27,11 +27,11 @@
 //!   body is that event, and it keeps "1 cm" as a length through the conversion above;
 //! - a 1 cm pulse on the *position reference* would leave the paper's PD — which feeds back the
 //!   tilt alone — completely unmoved, yet Tables 4–5 report a PD response in both `x` and `θ`;
-//! - a pulse of "1" on the voltage is not in centimetres at all, and `model-notes.md` shows it
+//! - a pulse of "1" on the voltage is not in centimetres at all, and `docs/model.md` shows it
 //!   does not reproduce the tables either.
 //!
 //! The other injection points stay available (`injection:` parameter) so that each reading can
-//! be run and compared; none of them reproduces Tables 4–5 exactly (see `model-notes.md`).
+//! be run and compared; none of them reproduces Tables 4–5 exactly (see `docs/model.md`).
 
 mod config;
 mod injection;

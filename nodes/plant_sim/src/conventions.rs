@@ -21,9 +21,9 @@
 //! with the body's centre of mass at `x + L·sin θₚ` (this is what the coupling terms of eq. 1–2
 //! imply), so upright is `θₚ = π` and a small `θₚ − π > 0` is a *backward* lean. A positive `Vₐ`
 //! accelerates `x` forward. Hence `θ = π − θₚ`, `x` and `V` unchanged.
-//! `model-notes.md` writes the linearization in the paper's tilt `φ = θₚ − π`; its `A`, `B`
-//! become ours by flipping the sign of the tilt rows and columns (`T = diag(1, 1, −1, −1)`,
-//! `A' = T·A·T`, `B' = T·B`), which leaves the eigenvalues unchanged.
+//! A linearization written in the paper's tilt `φ = θₚ − π` (as eq. 3–4 are) becomes ours by
+//! flipping the sign of the tilt rows and columns (`T = diag(1, 1, −1, −1)`, `A' = T·A·T`,
+//! `B' = T·B`), which leaves the eigenvalues unchanged; `docs/model.md` gives it in ours.
 //!
 //! **Eq. 5 (the paper's linear model).** In eq. 5 a positive `Vₐ` gives `ẍ = −3.09·Vₐ`: the
 //! voltage drives towards negative `x`, while `A₂₃ = +2.95` and `A₄₃ = +82.64` have the signs of
@@ -44,6 +44,6 @@
 //! In both of the paper's models a positive voltage tips the body *forward* (`B₄ > 0` here): the
 //! motor's reaction torque on the body enters eq. 2 with the sign that outweighs the inertial
 //! backward tip of an accelerating axle. A physical robot driven forward tips backward. We keep
-//! the paper's sign so that the eigenvalues and gains match the published model and
-//! `model-notes.md`; a hardware bridge must calibrate its own motor polarity against this
+//! the paper's sign so that the eigenvalues and gains match the published model (see
+//! `docs/model.md`, section 2); a hardware bridge must calibrate its own motor polarity against this
 //! convention (positive voltage = forward motion), which does not depend on that detail.

@@ -11,7 +11,7 @@
 //!
 //! These are the paper's eq. 1 and 2 after the substitution `θₚ = π − θ` (`sin θₚ = sin θ`,
 //! `cos θₚ = −cos θ`, `θ̈ₚ = −θ̈`; eq. 2 is multiplied by −1), with its two printing defects
-//! corrected (see `model-notes.md`):
+//! corrected (see `docs/model.md`):
 //! - the voltage term of eq. 2 is `2·Km/(Ra·β)·V` (the printed `1/r` is dimensionally wrong);
 //! - the centripetal term of eq. 1 is `(Mp·L/α)·θ̇²·sin θ` (the printed text lacks `1/α`).
 //!

@@ -14,7 +14,8 @@ fn tilt_flip() -> Matrix4<f64> {
     Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, -1.0, -1.0))
 }
 
-/// `model-notes.md`'s linearization, written in the paper's tilt `φ = θₚ − π`.
+/// The linearization of `docs/model.md` (section 2), written in the paper's tilt `φ = θₚ − π`
+/// (its tilt rows and columns flipped).
 fn notes_model() -> LinearModel {
     LinearModel {
         a: Matrix4::new(

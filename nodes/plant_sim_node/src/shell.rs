@@ -40,9 +40,10 @@ pub struct Shell {
 impl Shell {
     /// Creates the endpoints of the topic table on `node`; `clock` only when `with_clock`.
     ///
-    /// ros2-client's spinner is deliberately not started: it would create its own `/clock`
-    /// topic typed `builtin_interfaces/Time` in this participant beside ours (see
-    /// `shared/reference/ros2-formats.md`); this node needs none of what it serves.
+    /// ros2-client's spinner is deliberately not started: its built-in `use_sim_time` support
+    /// would create its own `/clock` topic typed `builtin_interfaces/Time` (not ROS 2's
+    /// `rosgraph_msgs/msg/Clock`) in this participant beside ours; this node needs none of what
+    /// it serves.
     pub fn new(
         mut node: RosNode,
         with_clock: bool,
