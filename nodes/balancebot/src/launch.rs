@@ -136,9 +136,13 @@ impl NodeProcess {
             return status.code();
         }
         // SIGINT first, as ros2 launch does, so nodes flush and exit 0
-        let _ = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status();
+        if let Ok(pid) = libc::pid_t::try_from(self.child.id()) {
+            // SAFETY: kill(2) on our own child, which has not been waited for (so its pid
+            // cannot have been reused).
+            unsafe {
+                libc::kill(pid, libc::SIGINT);
+            }
+        }
         let deadline = Instant::now() + grace;
         while Instant::now() < deadline {
             if let Ok(Some(status)) = self.child.try_wait() {
@@ -184,6 +188,7 @@ fn spawn(
     if std::env::var_os("ROS_AUTOMATIC_DISCOVERY_RANGE").is_none() {
         command.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     }
+    crate::interrupt::die_with_parent(&mut command);
     let child = command
         .spawn()
         .map_err(|e| format!("starting {}: {e}", binary.display()))?;
@@ -588,6 +593,10 @@ fn start_recorder(
     });
     let started = Instant::now();
     loop {
+        if let Err(interrupted) = crate::interrupt::check() {
+            process.stop(RECORDER_STOP_GRACE);
+            return Err(format!("{interrupted} before the recorder was ready"));
+        }
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(line) if line.starts_with(READY_PREFIX) => break,
             Ok(line) => eprintln!("[recorder] {line}"),
@@ -633,6 +642,12 @@ fn supervise(
     // lockstep runs far faster than real time; allow real time plus a margin either way
     let run_limit = Duration::from_secs_f64(setup.run.duration_s * 3.0 + 60.0);
     loop {
+        // before the exits: a Ctrl-C in the terminal stops the nodes by itself as well
+        if let Err(interrupted) = crate::interrupt::check() {
+            return Err(format!(
+                "{interrupted}: the nodes were asked to stop (the recorder last, so the bag is complete)"
+            ));
+        }
         for p in processes.iter_mut() {
             if let Ok(Some(status)) = p.child.try_wait() {
                 if p.name == options.plant.node_name() && status.success() && ready {

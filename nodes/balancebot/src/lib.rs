@@ -5,6 +5,7 @@
 pub mod analyze;
 pub mod bag_record;
 pub mod compare;
+pub mod interrupt;
 pub mod launch;
 pub mod metrics;
 pub mod model;

@@ -362,7 +362,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("balancebot: {message}");
-            ExitCode::FAILURE
+            // as a shell reports a process ended by a signal: 128 + its number
+            match balancebot::interrupt::received() {
+                Some(signal) => ExitCode::from(128u8.saturating_add(signal as u8)),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -394,6 +398,7 @@ fn run(command: Command) -> Result<(), String> {
             bag,
             no_record,
         } => {
+            balancebot::interrupt::install().map_err(|e| format!("signal handlers: {e}"))?;
             let plant = match (plant, port) {
                 (PlantSide::Sim, None) => balancebot::launch::PlantSide::Sim,
                 (PlantSide::Sim, Some(_)) => {
@@ -481,6 +486,9 @@ fn run(command: Command) -> Result<(), String> {
             quiet,
         } => {
             use balancebot::compare::{self, CompareOptions, Transport};
+            if !in_process {
+                balancebot::interrupt::install().map_err(|e| format!("signal handlers: {e}"))?;
+            }
             let setup = setup::load(&config.choices()).map_err(|e| e.to_string())?;
             let transport = if in_process {
                 Transport::InProcess

@@ -68,6 +68,7 @@ pub fn replay(options: &ReplayOptions) -> Result<(), String> {
     if std::env::var_os("ROS_AUTOMATIC_DISCOVERY_RANGE").is_none() {
         command.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     }
+    crate::interrupt::die_with_parent(&mut command);
     let status = command
         .status()
         .map_err(|e| format!("starting {}: {e}", binary.display()))?;

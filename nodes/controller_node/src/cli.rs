@@ -72,7 +72,7 @@ pub fn parse(own_args: &[String]) -> Result<bool, String> {
     match Options::try_parse_from(own_args) {
         Ok(Options {}) => Ok(true),
         Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
-            print!("{e}");
+            let _ = e.print();
             Ok(false)
         }
         Err(e) => Err(e.to_string()),

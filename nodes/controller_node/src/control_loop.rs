@@ -9,6 +9,7 @@ use controller::ControlOutput;
 use controller::config::{ControllerConfig, Strategy};
 use params::ParamError;
 use plant_sim::State;
+use rosnode::throttle::shape;
 use std::time::{Duration, Instant};
 
 /// What made the loop command zero this period.
@@ -124,7 +125,9 @@ impl ControlLoop {
         };
         let output = match cutoff {
             Some(reason) => {
-                if reason != self.cutoff_reason {
+                // Logged when the cause changes, not its numbers: a stale state's age (or a
+                // fall's tilt) differs every period and would otherwise log a line a period.
+                if !self.cut_off || shape(&reason) != shape(&self.cutoff_reason) {
                     self.log_lines.push(format!("commanding 0 V: {reason}"));
                 }
                 self.cut_off = true;
@@ -227,6 +230,29 @@ mod tests {
         assert_eq!(output.voltage_v, 0.0);
         assert!(control.is_active());
         assert!(control.step(&tilted(0.05), 0.0, 0.001, None).voltage_v != 0.0);
+    }
+
+    #[test]
+    fn a_state_that_keeps_ageing_logs_its_cutoff_once() {
+        let mut control = control_loop();
+        for age_ms in 30..3_030u64 {
+            let reason = stale_reason(Some(Duration::from_millis(age_ms)), 20, 0.001).unwrap();
+            control.step(&tilted(0.0), 0.0, 0.001, Some(Hold::Stale(reason)));
+        }
+        let lines = control.take_log_lines();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(
+            lines[0].starts_with("commanding 0 V: stale state"),
+            "{lines:?}"
+        );
+        // A different cause is news.
+        control.step(
+            &tilted(0.0),
+            0.0,
+            0.001,
+            Some(Hold::Stale("no state received yet".into())),
+        );
+        assert_eq!(control.take_log_lines().len(), 1);
     }
 
     #[test]

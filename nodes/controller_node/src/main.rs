@@ -6,7 +6,7 @@ fn main() -> ExitCode {
     match controller_node::node::run() {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("controller: {e}");
+            rosnode::errln!("controller: {e}");
             ExitCode::FAILURE
         }
     }

@@ -212,7 +212,7 @@ impl Io {
     fn mark_ready(&mut self) {
         if !self.ready {
             self.ready = true;
-            println!("{} {}", topics::READY_LINE_PREFIX, self.node.name());
+            rosnode::outln!("{} {}", topics::READY_LINE_PREFIX, self.node.name());
             let _ = std::io::stdout().flush();
         }
     }

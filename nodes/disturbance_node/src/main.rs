@@ -175,7 +175,7 @@ fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("disturbance: {message}");
+            rosnode::errln!("disturbance: {message}");
             ExitCode::FAILURE
         }
     }

@@ -310,7 +310,7 @@ impl Bridge {
         }
         let stats = *self.decoder.stats();
         let connected_s = self.ready_at.map_or(0.0, |t| t.elapsed().as_secs_f64());
-        println!(
+        rosnode::outln!(
             "hw_bridge: {connected_s:.3} s connected, frames {} ok / {} bad ({} missed by sequence), {} reconnects, {} frames not written, {} publish failures",
             stats.frames_ok,
             stats.total_errors(),

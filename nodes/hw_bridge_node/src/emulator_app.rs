@@ -112,11 +112,11 @@ pub fn main_with_env_args() -> ExitCode {
     let options = Options::parse();
     match run(&options) {
         Ok(summary) => {
-            eprintln!("{summary}");
+            rosnode::errln!("{summary}");
             ExitCode::SUCCESS
         }
         Err(error) => {
-            eprintln!("mcu_emulator: {error}");
+            rosnode::errln!("mcu_emulator: {error}");
             ExitCode::FAILURE
         }
     }
@@ -260,7 +260,7 @@ pub fn run(options: &Options) -> Result<String, String> {
                 // The slave is held open here, so this is not a bridge leaving; keep going.
                 read_errors += 1;
                 if read_errors == 1 {
-                    eprintln!("mcu_emulator: reading the pty: {e} (further errors counted)");
+                    rosnode::errln!("mcu_emulator: reading the pty: {e} (further errors counted)");
                 }
                 std::thread::sleep(Duration::from_millis(1));
                 0
@@ -302,7 +302,7 @@ pub fn run(options: &Options) -> Result<String, String> {
                     let push = (body_force_mn, pitch_torque_mn_m);
                     if push != last_push {
                         // one line per change: tests find the push in emulated time by it
-                        eprintln!(
+                        rosnode::errln!(
                             "mcu_emulator: external input {:.3} N, {:.3} N·m at t = {:.6} s (HIL)",
                             f64::from(body_force_mn) * 1e-3,
                             f64::from(pitch_torque_mn_m) * 1e-3,

@@ -23,7 +23,7 @@ pub fn bridge_main() -> std::process::ExitCode {
     match bridge::run(std::env::args().collect()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("hw_bridge: {error}");
+            rosnode::errln!("hw_bridge: {error}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -19,8 +19,6 @@ use clap::Parser;
 use plant_sim::simulator::Simulator;
 use rosnode::{LogLevel, NodeSetup, RosArgs, RosNode};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The node's own command line: nothing but `--help`; everything else is `--ros-args`.
 #[derive(Parser, Debug)]
@@ -31,29 +29,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
     after_help = "Usage with ROS arguments: plant_sim --ros-args --params-file FILE -p run.time_mode:=lockstep"
 )]
 pub struct Options {}
-
-/// Set by SIGINT/SIGTERM; the loops poll it.
-#[derive(Clone, Debug, Default)]
-pub struct StopFlag(Arc<AtomicBool>);
-
-impl StopFlag {
-    /// A flag that SIGINT and SIGTERM set.
-    pub fn on_signals() -> std::io::Result<StopFlag> {
-        let flag = StopFlag::default();
-        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            signal_hook::flag::register(signal, Arc::clone(&flag.0))?;
-        }
-        Ok(flag)
-    }
-
-    pub fn is_set(&self) -> bool {
-        self.0.load(Ordering::Relaxed)
-    }
-
-    pub fn set(&self) {
-        self.0.store(true, Ordering::Relaxed);
-    }
-}
 
 /// How a loop ended: what it recorded, its one-line summary, and the error that ended it early.
 #[derive(Clone, Debug)]
@@ -69,7 +44,7 @@ pub fn main_with_env_args() -> ExitCode {
     match run(std::env::args().collect()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("plant_sim: {error}");
+            rosnode::errln!("plant_sim: {error}");
             ExitCode::FAILURE
         }
     }
@@ -88,7 +63,7 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let config = NodeConfig::read(&parameters, &node_name).map_err(|e| e.to_string())?;
     let mut simulator = Simulator::from_config(&config.plant).map_err(|e| e.to_string())?;
-    let stop = StopFlag::on_signals().map_err(|e| format!("installing signal handlers: {e}"))?;
+    let stop = rosnode::stop_flag().map_err(|e| format!("installing signal handlers: {e}"))?;
 
     let setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
     let node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
@@ -124,7 +99,7 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
             ),
         );
     }
-    println!("{summary}");
+    rosnode::outln!("{summary}");
     match outcome.error {
         Some(error) => Err(error),
         None => Ok(()),

@@ -4,15 +4,16 @@
 //! [`LockstepBook`] is the pure part: which period is open, which of its inputs have arrived,
 //! and closing a period exactly as `run_closed_loop` does. [`run`] moves it over DDS.
 
+use crate::Outcome;
 use crate::config::RunConfig;
 use crate::shell::{Shell, disturbance_is_finite};
-use crate::{Outcome, StopFlag};
 use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
 use disturbance::Injected;
 use plant_sim::simulator::{Simulator, StepReport};
 use plant_sim::{PlantInput, State};
+use rosnode::StopFlag;
 use rosnode::topics::{DISTURBANCE, LOCKSTEP_RESEND, VOLTAGE_COMMAND};
 use rosnode::{LogLevel, MAX_SAMPLES_PER_DRAIN, Waiter};
 use std::collections::BTreeMap;

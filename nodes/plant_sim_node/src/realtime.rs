@@ -10,9 +10,9 @@
 //! with the plant. Missed deadlines are counted and integrated in the next cycle, so the plant
 //! keeps pace with the wall clock.
 
+use crate::Outcome;
 use crate::config::RunConfig;
 use crate::shell::{Shell, disturbance_is_finite};
-use crate::{Outcome, StopFlag};
 use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
@@ -20,6 +20,7 @@ use disturbance::Injected;
 use plant_sim::PlantInput;
 use plant_sim::simulator::Simulator;
 use rosnode::LogLevel;
+use rosnode::StopFlag;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// A change of a watchdog's verdict, to be logged once.

@@ -9,11 +9,13 @@
 //! ```
 
 pub mod args;
+pub mod console;
 pub mod discovery;
 pub mod names;
 mod node;
 pub mod qos;
 pub mod signals;
+pub mod throttle;
 pub mod topics;
 mod wait;
 

@@ -2,8 +2,10 @@
 //! publishers, subscriptions and services it creates with explicit QoS.
 
 use crate::args::{ArgsError, Remap, RosArgs};
+use crate::console;
 use crate::discovery::{DdsConfig, EnvError};
 use crate::names::{self, NameError};
+use crate::throttle::LogThrottle;
 use balancebot_msgs::{RosMessage, RosService};
 use params::{ConfigError, ParameterSet, Validate};
 use ros2_client::log::LogLevel;
@@ -15,7 +17,9 @@ use ros2_client::{
 use serde::de::DeserializeOwned;
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Mutex;
 use std::thread::JoinHandle;
+use std::time::Instant;
 
 /// Why a node could not be set up or could not create an endpoint.
 #[derive(Debug)]
@@ -156,6 +160,8 @@ pub struct RosNode {
     parameters: ParameterSet,
     service_framing: ServiceFraming,
     min_stderr_level: LogLevel,
+    /// Repeating messages are written once per period (stderr and `/rosout` alike).
+    throttle: Mutex<LogThrottle>,
 }
 
 impl RosNode {
@@ -201,6 +207,7 @@ impl RosNode {
             parameters,
             service_framing: setup.service_framing,
             min_stderr_level,
+            throttle: Mutex::new(LogThrottle::default()),
         };
         for warning in ros_args.warnings.iter().chain(&setup.dds.warnings()) {
             node.log(LogLevel::Warn, warning);
@@ -328,14 +335,24 @@ impl RosNode {
             .map_err(dds("creating the service client"))
     }
 
-    /// Logs to `/rosout` and, at or above `--log-level`, to stderr.
+    /// Logs to `/rosout` and, at or above `--log-level`, to stderr. A message of the same
+    /// shape as one written less than [`crate::throttle::DEFAULT_PERIOD`] ago is only counted
+    /// (ROS's `*_THROTTLE`), and a closed stderr is ignored.
     pub fn log(&self, level: LogLevel, message: &str) {
+        let admitted = match self.throttle.lock() {
+            Ok(mut throttle) => throttle.admit(message, Instant::now()),
+            Err(_) => Some(message.to_string()),
+        };
+        let Some(message) = admitted else {
+            return;
+        };
+        let message = message.as_str();
         if level as u8 >= self.min_stderr_level as u8 {
-            eprintln!(
+            console::err(format_args!(
                 "[{}] [{}]: {message}",
                 level_name(level),
                 self.fully_qualified_name()
-            );
+            ));
         }
         let stamp = ros2_client::builtin_interfaces::Time::now();
         self.node.rosout_raw(
@@ -356,7 +373,7 @@ impl RosNode {
             .name(format!("spin {}", self.name))
             .spawn(move || {
                 if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                    eprintln!("spinner stopped: {e:?}");
+                    console::err(format_args!("spinner stopped: {e:?}"));
                 }
             })
             .map_err(dds("starting the spinner thread"))

@@ -93,7 +93,7 @@ impl Lockstep {
                         Some(self.newest_answer_ns.map_or(stamp, |t| t.max(stamp)));
                 }
                 Ok(None) => {}
-                Err(e) => eprintln!("bag_play: undecodable voltage_command: {e:?}"),
+                Err(e) => rosnode::errln!("bag_play: undecodable voltage_command: {e:?}"),
             }
         }
         Ok(())
@@ -250,7 +250,7 @@ fn run() -> Result<(), String> {
                 Err(e) => {
                     failures += 1;
                     if failures <= 10 {
-                        eprintln!("bag_play: {}: {e}", topic.name);
+                        rosnode::errln!("bag_play: {}: {e}", topic.name);
                     }
                 }
             }
@@ -276,7 +276,7 @@ fn run() -> Result<(), String> {
         LogLevel::Info,
         &format!("published {published} messages ({failures} failed)"),
     );
-    println!("bag_play: published {published} messages");
+    rosnode::outln!("bag_play: published {published} messages");
     Ok(())
 }
 
@@ -308,7 +308,7 @@ fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("bag_play: {message}");
+            rosnode::errln!("bag_play: {message}");
             ExitCode::FAILURE
         }
     }

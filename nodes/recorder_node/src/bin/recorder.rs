@@ -128,7 +128,7 @@ fn write_in_arrival_order(
 fn run() -> Result<(), String> {
     let (own_args, ros_args) = RosArgs::from_env().map_err(|e| e.to_string())?;
     if own_args.iter().skip(1).any(|a| a == "--help" || a == "-h") {
-        println!("{HELP}");
+        rosnode::outln!("{HELP}");
         return Ok(());
     }
     if let Some(unknown) = own_args.get(1) {
@@ -216,7 +216,7 @@ fn run() -> Result<(), String> {
             bag_path.display()
         ),
     );
-    println!("{} {}", topics::READY_LINE_PREFIX, node.name());
+    rosnode::outln!("{} {}", topics::READY_LINE_PREFIX, node.name());
     let _ = std::io::stdout().flush();
 
     let mut timer = LogTimer::new(mode);
@@ -278,7 +278,7 @@ fn run() -> Result<(), String> {
             }
         ),
     );
-    println!("recorder: bag {}", summary.directory.display());
+    rosnode::outln!("recorder: bag {}", summary.directory.display());
     Ok(())
 }
 
@@ -286,7 +286,7 @@ fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
-            eprintln!("recorder: {message}");
+            rosnode::errln!("recorder: {message}");
             ExitCode::FAILURE
         }
     }
