@@ -223,23 +223,28 @@ def test_generated_type_hashes_equal_the_ones_balancebot_writes_into_bags(tmp_pa
 # 2a. the graph
 
 
-@pytest.fixture
-def graph(bus, tmp_path):
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
     """All five nodes: plant_sim (lockstep, waiting for a controller that is elsewhere),
     disturbance (lockstep), recorder, hw_bridge renamed by -r __node:=bridge1 (on the emulated
     robot), and the controller under -r __ns:=/robot1 with -r state:=estimate."""
-    link = tmp_path / "tty"
-    bus.start("mcu_emulator", "--link", link).wait_for_line("mcu_emulator-ready", 20)
-    bus.start("plant_sim", "--ros-args", "-p", "run.time_mode:=lockstep", "-p", "run.duration_s:=60.0",
-              "-p", "run.startup_timeout_s:=120.0")
-    bus.start("disturbance", "--ros-args", "-p", "run.time_mode:=lockstep")
-    bus.start("recorder", "--ros-args", "-p", f"run.bag_path:={tmp_path / 'bag'}")
-    bus.start("hw_bridge", "--ros-args", "--params-file", "config/hw_bridge.yaml", "-p", f"port:={link}",
-              "-r", "__node:=bridge1")
-    bus.start("controller", "--ros-args", "-p", "run.time_mode:=lockstep", "-r", "__ns:=/robot1",
-              "-r", "state:=estimate")
-    nodes = [["plant_sim", "/"], ["disturbance", "/"], ["recorder", "/"], ["bridge1", "/"], ["controller", "/robot1"]]
-    return bus.run("graph", {"nodes": nodes, "minimum_endpoints": [[n, 4] for n in nodes], "settle_s": 1.5})
+    tmp_path = tmp_path_factory.mktemp("jazzy-graph")
+    bus = Bus(tmp_path)
+    try:
+        link = tmp_path / "tty"
+        bus.start("mcu_emulator", "--link", link).wait_for_line("mcu_emulator-ready", 20)
+        bus.start("plant_sim", "--ros-args", "-p", "run.time_mode:=lockstep", "-p", "run.duration_s:=60.0",
+                  "-p", "run.startup_timeout_s:=120.0")
+        bus.start("disturbance", "--ros-args", "-p", "run.time_mode:=lockstep")
+        bus.start("recorder", "--ros-args", "-p", f"run.bag_path:={tmp_path / 'bag'}")
+        bus.start("hw_bridge", "--ros-args", "--params-file", "config/hw_bridge.yaml", "-p", f"port:={link}",
+                  "-r", "__node:=bridge1")
+        bus.start("controller", "--ros-args", "-p", "run.time_mode:=lockstep", "-r", "__ns:=/robot1",
+                  "-r", "state:=estimate")
+        nodes = [["plant_sim", "/"], ["disturbance", "/"], ["recorder", "/"], ["bridge1", "/"], ["controller", "/robot1"]]
+        return bus.run("graph", {"nodes": nodes, "minimum_endpoints": [[n, 4] for n in nodes], "settle_s": 1.5})
+    finally:
+        bus.close()
 
 
 def test_graph_shows_every_node_with_the_topic_tables_endpoints(graph):
