@@ -25,9 +25,10 @@ from conftest import REPO
 TIMEOUT_S = 45.0  # discovery and start-up on a loaded 2-core machine
 PEER = pathlib.Path(__file__).with_name("jazzy_peer.py")
 
-# Domains 10.. by default: away from 0 and from the other suites' (Rust e2e 40..79 and 100..219,
-# Cyclone 60.., 221..231).
-_domains = itertools.count(int(os.environ.get("BALANCEBOT_JAZZY_DOMAIN_BASE", "10")))
+# A run takes about a dozen domains, counted from a base in 1..27 picked by the process id (so
+# that two runs at once, e.g. two checkouts on one machine, seldom share one): away from 0 and
+# from the other suites' (Rust e2e 40..79 and 100..219, Cyclone 60.., 221..231).
+_domains = itertools.count(int(os.environ.get("BALANCEBOT_JAZZY_DOMAIN_BASE", 1 + 13 * (os.getpid() % 2))))
 
 # What rcutils prints (RCUTILS_CONSOLE_OUTPUT_FORMAT below); Fast DDS's own log lines look like
 # "2026-01-01 00:00:00.000 [CATEGORY Error] ..." and are never allowed.

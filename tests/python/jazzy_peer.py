@@ -122,16 +122,17 @@ class Peer:
 
 
 class Collector:
-    """Every message of a subscription, with its arrival time (monotonic s)."""
+    """Every message of a subscription, with its arrival time: when Fast DDS received it (the
+    rmw message info's received_timestamp, system clock, s), not when Python got round to it."""
 
     def __init__(self, peer: Peer, node, msg_type, topic, qos, **kwargs):
         self.messages = []
         self.arrivals = []
         self.subscription = node.create_subscription(msg_type, topic, self._on_message, qos, **kwargs)
 
-    def _on_message(self, message):
+    def _on_message(self, message, info):
         self.messages.append(message)
-        self.arrivals.append(time.monotonic())
+        self.arrivals.append(info["received_timestamp"] / 1e9)
 
     def plain(self):
         return [plain(m) for m in self.messages]

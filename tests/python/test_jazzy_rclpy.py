@@ -1,7 +1,7 @@
 """balancebot's node binaries against real ROS 2 Jazzy: rclpy 7.1.6 on rmw_fastrtps_cpp (Fast DDS
 2.14, Jazzy's default RMW) from the PyPI wheels, with balancebot_msgs built by the real rosidl
 pipeline (tests/jazzy/build_msgs.sh). All on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST),
-one ROS_DOMAIN_ID per test (BALANCEBOT_JAZZY_DOMAIN_BASE, default 10), one rclpy process (RMW
+one ROS_DOMAIN_ID per test (from BALANCEBOT_JAZZY_DOMAIN_BASE, default 1 or 14), one rclpy process (RMW
 context) per peer: jazzy_peer.py does the rclpy part, this file computes what to expect
 independently (the topic table in nodes/rosnode/src/topics.rs, the config files,
 `balancebot sim`) and compares. Every peer run also fails on any warning or error that rclpy,
@@ -355,6 +355,7 @@ def lockstep_run(tmp_path_factory):
             "plant_sim", "--ros-args", "--params-file", "config/robot.yaml", "--params-file", "config/presets/paper.yaml",
             "--params-file", "config/scenarios/paper-impulse.yaml", "-p", f"initial_state.tilt_rad:={INITIAL_TILT}",
             *[a for p in run for a in ("-p", p)], "-p", "run.wait_for_disturbance:=true",
+            "-p", "run.startup_timeout_s:=120.0",  # discovery of the rclpy peer on a loaded machine
             "-p", f"run.trajectory_csv:={plant_csv}")
         assert plant.wait(timeout=240) == 0, plant.describe()
         peer.request_stop()
