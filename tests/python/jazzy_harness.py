@@ -196,16 +196,17 @@ class Peer:
                 lines += path.read_text(errors="replace").splitlines()
         return lines
 
-    def wait_ready(self, timeout: float = TIMEOUT_S):
-        """Waits until the peer's endpoints exist (it wrote `ready`), or fails if it exited."""
+    def wait_ready(self, timeout: float = TIMEOUT_S, stage: str = "ready"):
+        """Waits until the peer's endpoints exist (it wrote `ready`), or another `stage` file
+        (`matched`: it hears the publishers it waits for); fails if it exited."""
         deadline = time.monotonic() + timeout
-        ready = self.work_dir / "ready"
+        ready = self.work_dir / stage
         while not ready.exists():
             if self.proc.poll() is not None:
-                raise AssertionError(f"rclpy peer {self.scenario} exited before it was ready:\n"
+                raise AssertionError(f"rclpy peer {self.scenario} exited before it was {stage}:\n"
                                      + "\n".join(self.output()[-30:]) + self._error())
             if time.monotonic() > deadline:
-                raise AssertionError(f"rclpy peer {self.scenario} not ready after {timeout:.0f} s")
+                raise AssertionError(f"rclpy peer {self.scenario} not {stage} after {timeout:.0f} s")
             try:
                 self.proc.wait(timeout=0.05)
             except subprocess.TimeoutExpired:

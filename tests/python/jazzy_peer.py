@@ -87,6 +87,13 @@ class Peer:
     def ready(self):
         (self.work_dir / "ready").write_text("ready\n")
 
+    def announce_publishers(self, node, topics):
+        """Once rclpy knows a publisher on each of `topics`, creates WORK_DIR/matched: for a test
+        that must not start a node before this peer hears it (samples published once)."""
+        self.spin_until(lambda: all(node.count_publishers(t) > 0 for t in topics),
+                        what=f"publishers on {topics}")
+        (self.work_dir / "matched").write_text("matched\n")
+
     def stop_requested(self) -> bool:
         return (self.work_dir / "stop").exists()
 
@@ -252,6 +259,9 @@ def scenario_lqr_controller(peer: Peer, args):
     timer_ticks = []
     follower.create_timer(0.1, lambda: timer_ticks.append(follower.get_clock().now().nanoseconds))
     peer.ready()
+    # the disturbance node publishes each period once (ahead of the clock): hear it before the
+    # plant starts the clock
+    peer.announce_publishers(node, ["disturbance"])
     peer.spin_until(peer.stop_requested, timeout=float(args.get("timeout_s", 240)), what="the plant to finish")
     # What is still queued (the last clock, IMU and joint samples) is taken before the end.
     peer.drain([clock, disturbance, imu, joints])

@@ -351,6 +351,7 @@ def lockstep_run(tmp_path_factory):
         run = [f"run.time_mode:=lockstep", f"run.control_period_s:={PERIOD_S}", f"run.duration_s:={LOCKSTEP_DURATION_S}"]
         disturbance = bus.start("disturbance", "--ros-args", "--params-file", "config/scenarios/paper-impulse.yaml",
                                 *[a for p in run for a in ("-p", p)])
+        peer.wait_ready(stage="matched")  # rclpy hears /disturbance before the clock starts
         plant = bus.start(
             "plant_sim", "--ros-args", "--params-file", "config/robot.yaml", "--params-file", "config/presets/paper.yaml",
             "--params-file", "config/scenarios/paper-impulse.yaml", "-p", f"initial_state.tilt_rad:={INITIAL_TILT}",
