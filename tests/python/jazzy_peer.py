@@ -358,9 +358,16 @@ class ControllerFeed:
                 self.peer.spin_until(lambda: key in self.answers or time.monotonic() > resend, what="an answer")
             self.order.append([label, key, self.answers[key]])
 
-    def latest_status(self, predicate, what):
-        self.peer.spin_until(lambda: any(predicate(s) for s in self.status.messages), what=what)
-        return plain([s for s in self.status.messages if predicate(s)][-1])
+    def settled_status(self, label):
+        """After a request that changes the controller: feeds 4 more states and returns the
+        first status stamped 2 or more states after the request. A parameter set is applied
+        by the loop between two states, so it is in force from the second state on; the status
+        comes every second state (run.status_period_s = 2 periods)."""
+        first_ns = (self.k + 2) * 1_000_000
+        self.feed(4, label)
+        after = lambda: [s for s in self.status.messages if stamp_ns(s.header.stamp) >= first_ns]  # noqa: E731
+        self.peer.spin_until(lambda: after(), what=f"a status stamped {first_ns / 1e9} s or later ({label})")
+        return plain(min(after(), key=lambda s: stamp_ns(s.header.stamp)))
 
 
 def parameter_value(p):
@@ -408,12 +415,11 @@ def scenario_parameters(peer: Peer, args):
         else:
             response = peer.result_of(client.set_parameters(params), label)
             results = [plain(r) for r in response.results]
-        feed.feed(3, label)  # the loop applies a set between two states
+        status = feed.settled_status(label)
         get = peer.result_of(client.get_parameters(["strategy", "voltage_limit_v"]), "get after " + label)
         out.setdefault("sets", []).append({
             "label": label, "results": results, "after": [parameter_value(v) for v in get.values],
-            "status": feed.latest_status(lambda s: stamp_ns(s.header.stamp) >= feed.k * 1_000_000 - 20_000_000,
-                                         "a status after " + label),
+            "status": status,
         })
 
     feed.feed(int(args["steps_before"]), "lqr")
@@ -456,9 +462,7 @@ def scenario_services(peer: Peer, args):
     for strategy in args["strategies"]:
         response = peer.result_of(set_strategy.call_async(SetStrategy.Request(strategy=strategy)),
                                   f"SetStrategy {strategy}")
-        feed.feed(3, strategy)
-        status = feed.latest_status(lambda s: stamp_ns(s.header.stamp) >= feed.k * 1_000_000 - 20_000_000,
-                                    f"a status after SetStrategy {strategy}")
+        status = feed.settled_status(strategy)
         out["set_strategy"].append({"request": strategy, "response": plain(response), "status": status})
 
     # The disturbance node (realtime) publishes every few ms; once its start-up pulse is over,
@@ -509,11 +513,23 @@ def scenario_hw_bridge(peer: Peer, args):
         response = peer.result_of(client.call_async(Trigger.Request()), label)
         return response, n
 
-    response, n = call(arm, "hw_bridge/arm")
-    out["arm"] = plain(response)
-    armed_ns = time.time_ns()
     timer = node.create_timer(0.01, zero_command)  # keeps the command watchdog fed while armed
-    peer.spin_until(lambda: any(s.armed for s in status.messages[n:]), what="hw_bridge/status armed")
+    # Armed shows in the next status; a loaded machine can trip the link watchdog first (that
+    # disarms, and the next arm is a new request), so an arm whose status never came is repeated.
+    out["arm_attempts"] = 0
+    deadline = time.monotonic() + TIMEOUT_S
+    while True:
+        response, n = call(arm, "hw_bridge/arm")
+        out["arm_attempts"] += 1
+        out["arm"] = plain(response)
+        settle = time.monotonic() + 5.0
+        peer.spin_until(lambda: any(s.armed for s in status.messages[n:]) or time.monotonic() > settle,
+                        what="hw_bridge/status after arm")
+        if any(s.armed for s in status.messages[n:]):
+            break
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"hw_bridge/status never showed armed after {out['arm_attempts']} arms")
+    armed_ns = time.time_ns()
     response, n = call(disarm, "hw_bridge/disarm")
     out["disarm"] = plain(response)
     peer.spin_until(lambda: any(not s.armed for s in status.messages[n:]), what="hw_bridge/status disarmed")

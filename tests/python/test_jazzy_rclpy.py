@@ -594,10 +594,12 @@ def test_hw_bridge_arm_and_disarm_from_rclpy(bus, tmp_path):
     switch BridgeStatus.armed; the status and the state estimate decode with the generated types."""
     link = tmp_path / "tty"
     bus.start("mcu_emulator", "--link", link).wait_for_line("mcu_emulator-ready", 20)
+    # the watchdogs relaxed as in tests/tests/hil.rs: this is about the services, and a loaded
+    # 2-core machine can starve the link for more than the default 100 ms
     bus.start("hw_bridge", "--ros-args", "--params-file", "config/hw_bridge.yaml", "-p", f"port:={link}",
-              "-p", "status_period_s:=0.02")
+              "-p", "status_period_s:=0.02", "-p", "safety.link_timeout_s:=0.5", "-p", "safety.estimate_timeout_s:=0.5")
     out = bus.run("hw_bridge", {})
-    assert out["arm"]["success"] is True, out["arm"]
+    assert out["arm"]["success"] is True and out["arm_attempts"] >= 1, out["arm"]
     assert out["disarm"]["success"] is True, out["disarm"]
     statuses = out["status"]
     armed = [i for i, s in enumerate(statuses) if s["armed"]]
