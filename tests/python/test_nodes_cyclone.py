@@ -532,7 +532,8 @@ def test_realtime_plant_survives_malformed_and_nan_commands(bus):
     for _ in range(3):
         short_writer.write(VoltageCommandHeaderOnly(header=Header(stamp=now, frame_id="")))
         int_writer.write(VoltageCommandInt32(header=Header(stamp=now, frame_id=""), code=12))
-    assert wait_for(lambda: sum("does not decode" in line for line in list(plant.stderr)) >= 2, 10), plant.stderr
+    # logged, and (the same kind of sample again and again) throttled to one line per 2 s
+    assert wait_for(lambda: sum("does not decode" in line for line in list(plant.stderr)) >= 1, 10), plant.stderr
     after_bad = fresh_states(last)
     assert after_bad, f"plant stopped publishing after malformed input; stderr: {plant.stderr}"
     last = key(after_bad[-1].header.stamp)
