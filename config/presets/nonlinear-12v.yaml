@@ -52,6 +52,13 @@ controller:
       position_loop:
         kp_rad_per_m: -0.1
         kd_rad_s_per_m: -0.27
+    mpc:                          # horizon 20 × 25 ms = 0.5 s, the LQR's weights, |V| ≤ 12 V
+      horizon: 20
+      prediction_step_s: 0.025
+      q_diagonal: [1000.0, 0.0, 15.0, 1.0]
+      r: 1.0
+      solver_time_limit_s: 0.0         # none: simulations repeat bit for bit; set one on a robot
+      solver_max_iterations: 50
 # How each controller's values were chosen; `balancebot compare` prints this in its report.
 balancebot:
   ros__parameters:
@@ -60,3 +67,4 @@ balancebot:
       lqr: "continuous-time LQR (CARE) on the linearisation at upright with Q = diag(1000, 0, 15, 1), R = 1, chosen by hand so that x returns within 2 s of the paper impulse without saturating the 12 V limit"
       smc: "surface roots chosen by hand at −25, −12 and −2 rad/s (s³ + 39 s² + 374 s + 600), switching gain 150 V/s (the largest for which the 1 ms Euler step stays stable down to 200 Hz), boundary layer 5, position loop by hand"
       flc: "PD-like, odd-symmetric rule table; input and output scalings and the position loop chosen by hand for a well-damped response to the paper impulse"
+      mpc: "the LQR's weights Q = diag(1000, 0, 15, 1), R = 1 with a 20-step, 25 ms horizon (0.5 s: what it takes to plan through a saturated recovery; 0.2 s did not) and the DARE's terminal cost (not tuned separately): the LQR law with the 12 V limit planned for instead of clipped"

@@ -54,6 +54,13 @@ controller:
       position_loop:              # off, as in the paper
         kp_rad_per_m: 0.0
         kd_rad_s_per_m: 0.0
+    mpc:                          # not in the paper; Table 3's LQR row as weights. No limit here, so it is the discrete LQR
+      horizon: 20
+      prediction_step_s: 0.025
+      q_diagonal: [0.10, 0.38, 15.0, 1.00]
+      r: 1.0
+      solver_time_limit_s: 0.0         # none: simulations repeat bit for bit; set one on a robot
+      solver_max_iterations: 50
 # How each controller's values were chosen; `balancebot compare` prints this in its report.
 balancebot:
   ros__parameters:
@@ -62,3 +69,4 @@ balancebot:
       lqr: "Table 3's row K1..K4 used as the state-feedback gain, mapped into balancebot's sign convention"
       smc: "Table 3's surface (K1..K4, δ); the switching gain and reaching term, which the paper does not give, chosen for a stable 1 ms loop"
       flc: "Table 2's rule table; membership functions and scalings, which the paper does not give, chosen by hand"
+      mpc: "not in the paper: Table 3's LQR row read as weights, 20 steps of 25 ms; with no voltage limit it is the discrete LQR for those weights"

@@ -57,7 +57,7 @@ fn run_over_dds(strategy: &str, model: &str, dir: &Path, tag: &str, slot: u32) -
             "run",
             "--controller",
             strategy,
-            "--model",
+            "--plant",
             model,
             "--time",
             "lockstep",

@@ -3,7 +3,7 @@
 
 use balancebot::scenario;
 use balancebot::setup::{self, Choices};
-use controller::config::Strategy;
+use controller::Strategy;
 use plant_sim::params::PlantModel;
 
 #[test]
@@ -14,7 +14,7 @@ fn same_inputs_give_bit_identical_trajectories() {
             ..Choices::default()
         })
         .unwrap();
-        for strategy in Strategy::ALL {
+        for strategy in Strategy::PAPER {
             let first = scenario::execute(&setup, Some(strategy), None)
                 .unwrap()
                 .trajectory;

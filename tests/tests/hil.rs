@@ -2,7 +2,7 @@
 //! pseudo-terminal ↔ mcu_emulator (the nonlinear plant behind the serial protocol, with sensor
 //! noise, bias, quantisation and latency).
 //!
-//! 1. `balancebot run --plant hw --port <pty>` balances the emulated robot with each of the
+//! 1. `balancebot run --hw <pty>` balances the emulated robot with each of the
 //!    four controllers under the paper impulse (forwarded to the emulator as the HIL-only
 //!    frame), records the run, and `balancebot analyze` reads that bag as it reads a
 //!    simulation's;
@@ -203,7 +203,7 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
             start_emulator(&dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
         let run_dir = dir.join(format!("run-{controller}"));
         let out = loopback_command("balancebot", domain(index as u32))
-            .args(["run", "--plant", "hw", "--port"])
+            .args(["run", "--hw"])
             .arg(&link)
             .args(["--hil-disturbance", "--controller", controller])
             .args(["--scenario", "paper-impulse", "--format", "json"])
@@ -228,7 +228,7 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(
             out.status.success(),
-            "{controller}: balancebot run --plant hw failed ({}):\n{stderr}",
+            "{controller}: balancebot run --hw failed ({}):\n{stderr}",
             out.status
         );
         assert!(emulator.interrupt(Duration::from_secs(10)));

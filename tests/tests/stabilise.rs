@@ -1,5 +1,6 @@
-//! Every controller, with the preset meant for its plant, keeps both plants up from a 0.1 rad
-//! tilt and under the paper's impulse, and brings the tilt back into the band.
+//! Every registered controller (the paper's four and the MPC), with the preset meant for its
+//! plant, keeps both plants up from a 0.1 rad tilt and under the paper's impulse, and brings the
+//! tilt back into the band.
 //!
 //! The band is absolute, ±2 mrad (0.11°): a band relative to the peak is meaningless when the
 //! peak itself is a fraction of a milliradian. Table 3's SMC on eq. 5 returns with a ≈ 22 s time
@@ -9,7 +10,7 @@
 use balancebot::metrics::{self, ResponseMetrics, ResponseOptions, SettlingBand};
 use balancebot::scenario::{self, Run};
 use balancebot::setup::{self, Choices};
-use controller::config::Strategy;
+use controller::Strategy;
 use plant_sim::params::PlantModel;
 
 /// Far below the 0.8 rad fall limit and the small-angle range of the linear model.
@@ -17,7 +18,7 @@ const MAX_TILT_RAD: f64 = 0.35;
 const TILT_BAND_RAD: f64 = 0.002;
 
 fn duration_s(plant: PlantModel, strategy: Strategy) -> f64 {
-    if plant == PlantModel::PaperLinear && strategy == Strategy::Smc {
+    if plant == PlantModel::PaperLinear && strategy == Strategy::SMC {
         150.0
     } else {
         10.0
@@ -50,7 +51,7 @@ fn banded(run: &Run, values: Vec<f64>, band: f64) -> ResponseMetrics {
 
 fn check(plant: PlantModel, scenario_name: &str) {
     let mut failures = Vec::new();
-    for strategy in Strategy::ALL {
+    for strategy in controller::registry::strategies() {
         let (setup, run) = run(plant, scenario_name, strategy);
         let tilt = &banded(&run, run.trajectory.tilts_rad(), TILT_BAND_RAD);
         let label = format!(
@@ -108,7 +109,7 @@ fn nonlinear_plant_rejects_paper_impulse() {
 #[test]
 fn tuned_preset_brings_position_back() {
     // The tuned preset closes the position loop too (the paper's tilt-only PD does not).
-    for strategy in Strategy::ALL {
+    for strategy in controller::registry::strategies() {
         let (_, run) = run(PlantModel::Nonlinear, "paper-impulse", strategy);
         let x = &banded(&run, run.trajectory.positions_m(), 0.005);
         assert!(

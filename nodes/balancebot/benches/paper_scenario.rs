@@ -9,7 +9,7 @@
 use balancebot::runner;
 use balancebot::scenario;
 use balancebot::setup::{self, Choices};
-use controller::config::Strategy;
+use controller::Strategy;
 use plant_sim::params::PlantModel;
 use plant_sim::simulator::Simulator;
 use std::hint::black_box;
@@ -74,11 +74,13 @@ fn main() {
             1.0 / med.as_secs_f64()
         );
     };
-    for strategy in Strategy::ALL {
+    for strategy in Strategy::PAPER {
         // Built once and reset per run: a batch of runs designs the controller (LQR solve, FLC
         // lookup surface) once, and the figure is about running the scenario.
-        let mut controller =
-            controller::config::build(strategy, &setup.controller, &model).expect("controller");
+        let mut controller = setup
+            .controller
+            .build(strategy, &model)
+            .expect("controller");
         let timing = time_runs(runs, || {
             let mut simulator = Simulator::from_config(&setup.plant).expect("plant");
             controller.reset();

@@ -125,7 +125,7 @@ pub struct SignalResult {
 enum Reader {
     Field(FieldExtractor),
     /// Quaternion x, y, z, w.
-    Pitch([FieldExtractor; 4]),
+    Pitch(Box<[FieldExtractor; 4]>),
 }
 
 impl Reader {
@@ -135,7 +135,7 @@ impl Reader {
             Err(error) if field == "pitch" => {
                 let part = |c: &str| FieldExtractor::new(schema, &format!("orientation.{c}"));
                 match (part("x"), part("y"), part("z"), part("w")) {
-                    (Ok(x), Ok(y), Ok(z), Ok(w)) => Ok(Self::Pitch([x, y, z, w])),
+                    (Ok(x), Ok(y), Ok(z), Ok(w)) => Ok(Self::Pitch(Box::new([x, y, z, w]))),
                     _ => Err(error.to_string()),
                 }
             }
@@ -148,7 +148,7 @@ impl Reader {
             Self::Field(extractor) => extractor.extract(data).map_err(|e| e.to_string()),
             Self::Pitch(parts) => {
                 let mut q = [0.0; 4];
-                for (value, part) in q.iter_mut().zip(parts) {
+                for (value, part) in q.iter_mut().zip(parts.iter()) {
                     *value = part.extract(data).map_err(|e| e.to_string())?;
                 }
                 let [x, y, z, w] = q;

@@ -17,7 +17,7 @@
 use crate::model;
 use crate::scenario::{self, Run};
 use crate::setup::{self, Setup};
-use controller::config::Strategy;
+use controller::Strategy;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -85,6 +85,9 @@ pub struct LaunchOptions {
     pub discovery_timeout: Duration,
     /// Directory holding the node binaries (default: beside this executable).
     pub bin_dir: PathBuf,
+    /// The controller node binary instead of `bin_dir/controller`: one built with extra
+    /// controllers (`controller_node::run_with`).
+    pub controller_node: Option<PathBuf>,
     /// Record the run into this bag folder (which must not exist or be empty); `None`: no
     /// recording.
     pub bag_dir: Option<PathBuf>,
@@ -167,7 +170,10 @@ fn spawn(
     params_file: &Path,
     stdout: Stdio,
 ) -> Result<NodeProcess, String> {
-    let binary = options.bin_dir.join(name);
+    let binary = match &options.controller_node {
+        Some(path) if name == setup::CONTROLLER_NODE => path.clone(),
+        _ => options.bin_dir.join(name),
+    };
     if !binary.exists() {
         return Err(format!(
             "node binary {} not found (build the nodes: cargo build --release --workspace)",

@@ -4,11 +4,14 @@
 
 pub mod analyze;
 pub mod bag_record;
+pub mod cli;
 pub mod compare;
+pub mod format;
 pub mod interrupt;
 pub mod launch;
 pub mod metrics;
 pub mod model;
+pub mod paper;
 pub mod plot;
 pub mod replay;
 pub mod report;

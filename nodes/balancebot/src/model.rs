@@ -61,7 +61,7 @@ pub fn linear_model(setup: &Setup) -> Result<LinearModel, String> {
 /// Linearizes the configured plant and designs the LQR for the configured `Q`, `R`.
 pub fn analyse(setup: &Setup) -> Result<ModelReport, String> {
     let model = linear_model(setup)?;
-    let lqr_config = &setup.controller.lqr;
+    let lqr_config = setup.controller.builtin::<lqr::LqrConfig>();
     let q = lqr_config.q_matrix();
     let solution = lqr::solve_gain(&model, &q, lqr_config.r).map_err(|e| {
         format!("LQR design for controller.lqr.q_diagonal / controller.lqr.r failed: {e}")

@@ -24,14 +24,26 @@ pub const CLIP_RATIO: f64 = 3.0;
 /// `MAX_POINTS / 2` time buckets, which keeps every peak.
 const MAX_POINTS: usize = 2400;
 
-/// One colour per controller, in the order PD, LQR, SMC, FLC (the Tableau 10 palette, which
-/// stays distinct for colour-blind readers).
-pub const COLOURS: [RGBColor; 4] = [
+/// Series colours in order (the Tableau 10 palette, which stays distinct for colour-blind
+/// readers): PD, LQR, SMC, FLC take the first four, as in every report so far, and further
+/// controllers the next ones.
+pub const COLOURS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
+
+/// The colour of the `index`-th series (the palette repeats after ten).
+pub fn colour(index: usize) -> RGBColor {
+    COLOURS[index % COLOURS.len()]
+}
 
 /// One line of a chart.
 pub struct Series<'a> {

@@ -1,6 +1,8 @@
 //! Metric tables of runs (markdown, CSV, JSON), beside the paper's Tables 4 and 5.
 
+use crate::format::cell;
 use crate::metrics::{self, ResponseMetrics, ResponseOptions, StepInfoOptions};
+use crate::paper;
 use crate::scenario::{Run, RunMetrics};
 use crate::setup::Setup;
 use serde_json::json;
@@ -14,63 +16,6 @@ pub enum Format {
     Csv,
     Json,
 }
-
-/// One row of the paper's Tables 4–5: a metric and its value for PD, LQR, SMC, FLC (the order
-/// of `Strategy::ALL`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PaperRow {
-    /// The metric as the tables print it, e.g. `settling time (s)`.
-    pub metric: &'static str,
-    pub values: [f64; 4],
-}
-
-/// Table 4: linear distance position x (times in s, limits in cm).
-pub const PAPER_TABLE_4: [PaperRow; 5] = [
-    PaperRow {
-        metric: "rise time (s)",
-        values: [2.0, 0.2, 0.5, 0.5],
-    },
-    PaperRow {
-        metric: "settling time (s)",
-        values: [6.0, 2.0, 1.8, 1.2],
-    },
-    PaperRow {
-        metric: "steady-state error",
-        values: [0.0, 0.0, 0.0, 0.0],
-    },
-    PaperRow {
-        metric: "upper limit",
-        values: [1.52, 1.00, 0.27, 0.09],
-    },
-    PaperRow {
-        metric: "lower limit",
-        values: [0.00, -1.42, 0.00, 0.00],
-    },
-];
-
-/// Table 5: angular position θ (times in s, limits in rad; the paper's "cm" label is a typo).
-pub const PAPER_TABLE_5: [PaperRow; 5] = [
-    PaperRow {
-        metric: "rise time (s)",
-        values: [0.2, 0.1, 0.1, 0.1],
-    },
-    PaperRow {
-        metric: "settling time (s)",
-        values: [2.5, 1.5, 1.5, 1.25],
-    },
-    PaperRow {
-        metric: "steady-state error",
-        values: [0.0, 0.0, 0.0, 0.0],
-    },
-    PaperRow {
-        metric: "upper limit",
-        values: [0.98, 1.00, 0.14, 0.01],
-    },
-    PaperRow {
-        metric: "lower limit",
-        values: [-0.10, -1.00, 0.00, 0.00],
-    },
-];
 
 /// A signal as a human reads it: x in centimetres, θ in radians.
 #[derive(Clone, Copy)]
@@ -94,21 +39,6 @@ const TILT: Signal = Signal {
     unit: "rad",
     scale: 1.0,
 };
-
-fn cell(value: Option<f64>) -> String {
-    match value {
-        // `+ 0.0` turns −0.0 into 0.0, and a value that rounds to zero prints without a sign
-        Some(v) if v.is_finite() => {
-            let text = format!("{:.3}", v + 0.0);
-            if text == "-0.000" {
-                "0.000".to_string()
-            } else {
-                text
-            }
-        }
-        Some(_) | None => "—".to_string(),
-    }
-}
 
 /// (metric name with unit, value in the display unit) for the rows of a table.
 fn rows(m: &ResponseMetrics, signal: Signal) -> Vec<(String, Option<f64>)> {
@@ -143,6 +73,17 @@ fn signal_metrics(metrics: &RunMetrics, signal: Signal) -> &ResponseMetrics {
     }
 }
 
+/// The paper's value for a table row named `name` (e.g. `settling time (s)`, `upper limit
+/// (cm)`), when the paper's table has that metric and the strategy.
+fn paper_value_for_row(
+    table: &paper::PaperTable,
+    name: &str,
+    strategy: controller::Strategy,
+) -> Option<f64> {
+    let row = table.iter().find(|p| name.starts_with(p.metric))?;
+    paper::value(table, row.metric, strategy)
+}
+
 fn header(setup: &Setup) -> String {
     format!(
         "scenario `{}` ({}), plant `{}`, preset `{}`; times from the disturbance onset; settling band 2 % of the peak deviation",
@@ -159,8 +100,12 @@ fn markdown(setup: &Setup, runs: &[Measured<'_>]) -> String {
     if runs.is_empty() {
         return out;
     }
-    let comparison = runs.len() == 4 && runs.iter().all(|(r, _)| r.strategy.is_some());
-    for (signal, paper, number) in [(POSITION, &PAPER_TABLE_4, 4), (TILT, &PAPER_TABLE_5, 5)] {
+    // several controllers side by side: the paper's values in brackets where it has them
+    let comparison = runs.len() > 1
+        && runs
+            .iter()
+            .any(|(r, _)| r.strategy.is_some_and(|s| s.is_paper()));
+    for (signal, table, number) in [(POSITION, &paper::TABLE_4, 4), (TILT, &paper::TABLE_5, 5)] {
         if comparison {
             let _ = writeln!(
                 out,
@@ -170,7 +115,7 @@ fn markdown(setup: &Setup, runs: &[Measured<'_>]) -> String {
         } else {
             let _ = writeln!(out, "{} ({})\n", signal.title, signal.unit);
         }
-        let names: Vec<String> = runs.iter().map(|(r, _)| r.label().to_uppercase()).collect();
+        let names: Vec<String> = runs.iter().map(|(r, _)| r.title().to_string()).collect();
         let _ = writeln!(out, "| metric | {} |", names.join(" | "));
         let _ = writeln!(out, "|---|{}", "---|".repeat(runs.len()));
         let per_run: Vec<Vec<(String, Option<f64>)>> = runs
@@ -178,13 +123,18 @@ fn markdown(setup: &Setup, runs: &[Measured<'_>]) -> String {
             .map(|(_, m)| rows(signal_metrics(m, signal), signal))
             .collect();
         for (i, (name, _)) in per_run[0].iter().enumerate() {
-            let paper_row = paper.iter().find(|p| name.starts_with(p.metric));
             let cells: Vec<String> = per_run
                 .iter()
-                .enumerate()
-                .map(|(j, r)| match (comparison, paper_row) {
-                    (true, Some(p)) => format!("{} ({})", cell(r[i].1), p.values[j]),
-                    _ => cell(r[i].1),
+                .zip(runs)
+                .map(|(r, (run, _))| {
+                    let theirs = run
+                        .strategy
+                        .filter(|_| comparison)
+                        .and_then(|s| paper_value_for_row(table, name, s));
+                    match theirs {
+                        Some(v) => format!("{} ({v})", cell(r[i].1)),
+                        None => cell(r[i].1),
+                    }
                 })
                 .collect();
             let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
@@ -196,7 +146,7 @@ fn markdown(setup: &Setup, runs: &[Measured<'_>]) -> String {
         out,
         "| metric | {} |",
         runs.iter()
-            .map(|(r, _)| r.label().to_uppercase())
+            .map(|(r, _)| r.title().to_string())
             .collect::<Vec<_>>()
             .join(" | ")
     );

@@ -5,10 +5,16 @@ use crate::metrics::{self, ResponseMetrics, ResponseOptions, VoltageMetrics};
 use crate::model;
 use crate::runner::{self, Trajectory};
 use crate::setup::Setup;
-use controller::config::{self as controller_config, Strategy};
+use controller::Strategy;
+use controller::supervisor::Supervisor;
+use controller::switching::SwitchingController;
 use disturbance::{Disturbance, ProfileKind};
 use plant_sim::simulator::Simulator;
 use serde::Serialize;
+
+/// The bumpless transfer's time constant of an in-process run, s. It never switches, so the
+/// value only matters after a safety cutoff ends (the controller node's default).
+const BUMPLESS_TIME_CONSTANT_S: f64 = 0.1;
 
 /// Metrics of the three signals the paper's tables talk about.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -36,9 +42,14 @@ pub struct Run {
 }
 
 impl Run {
-    /// `pd`, `lqr`, `smc`, `flc` or `open-loop`.
+    /// `pd`, `lqr`, `smc`, `flc`, … or `open-loop`.
     pub fn label(&self) -> &'static str {
         self.strategy.map(Strategy::name).unwrap_or("open-loop")
+    }
+
+    /// `PD`, `LQR`, … or `OPEN-LOOP`, for tables and legends.
+    pub fn title(&self) -> &'static str {
+        self.strategy.map(Strategy::title).unwrap_or("OPEN-LOOP")
     }
 
     /// The metrics; an error naming the run when it has none.
@@ -72,11 +83,18 @@ pub fn execute(
     let trajectory = match (strategy, inputs) {
         (Some(strategy), _) => {
             let model = model::linear_model(setup)?;
-            let mut controller = controller_config::build(strategy, &setup.controller, &model)
-                .map_err(|e| format!("controller: {e}"))?;
+            // the controller node's loop (safety gate included), as the node runs it
+            let switching = SwitchingController::for_strategy(
+                setup.controller.clone(),
+                strategy,
+                model,
+                BUMPLESS_TIME_CONSTANT_S,
+            )
+            .map_err(|e| format!("controller: {e}"))?;
+            let mut controller = Supervisor::new(switching);
             runner::run_closed_loop(
                 &mut simulator,
-                controller.as_mut(),
+                &mut controller,
                 disturbance.as_ref(),
                 setup.controller.control_period_s,
                 setup.run.duration_s,

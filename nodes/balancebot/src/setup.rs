@@ -149,6 +149,9 @@ fn parse_override(text: &str) -> Result<(&str, &str, &str), ConfigError> {
 /// Loads and validates the configuration for `choices`.
 pub fn load(choices: &Choices) -> Result<Setup, ConfigError> {
     let mut set = ParameterSet::new();
+    if let Some(defaults) = controller::registry::defaults_file(CONTROLLER_NODE) {
+        set.load_str(&defaults, "the registered controllers' defaults")?;
+    }
     set.load_str(ROBOT.text, &format!("{} (built in)", ROBOT.path))?;
     let preset_name = match (&choices.preset, choices.plant) {
         (Some(p), _) => p.clone(),
@@ -172,7 +175,7 @@ pub fn load(choices: &Choices) -> Result<Setup, ConfigError> {
         set.set_override(node, key, value)?;
     }
     let plant: PlantConfig = set.read_excluding(PLANT_NODE, "", NODE_RUN_GROUP)?;
-    let controller: ControllerConfig = set.read_excluding(CONTROLLER_NODE, "", NODE_RUN_GROUP)?;
+    let controller = ControllerConfig::read(&set, CONTROLLER_NODE, NODE_RUN_GROUP)?;
     let disturbance = if set.has(DISTURBANCE_NODE, "") {
         Some(set.read_excluding::<DisturbanceConfig>(DISTURBANCE_NODE, "", NODE_RUN_GROUP)?)
     } else {

@@ -124,26 +124,26 @@ fn unknown_controller_lists_the_allowed_ones() {
     let file = write(
         &dir,
         "strategy.yaml",
-        "controller:\n  ros__parameters:\n    strategy: mpc\n",
+        "controller:\n  ros__parameters:\n    strategy: pid\n",
     );
     let file_text = file.to_str().unwrap();
     let e = one_line_error(&["model", "--params-file", file_text]);
     assert_eq!(
         e,
         format!(
-            "balancebot: {file_text}: parameter 'controller.strategy': unknown value 'mpc'; allowed: `pd`, `lqr`, `smc`, `flc`"
+            "balancebot: {file_text}: parameter 'controller.strategy': unknown value 'pid'; allowed: `pd`, `lqr`, `smc`, `flc`, `mpc`"
         )
     );
     // on the command line, clap names the option and the allowed values
-    let out = balancebot(&["sim", "--controller", "mpc"]);
+    let out = balancebot(&["sim", "--controller", "pid"]);
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8(out.stderr).unwrap();
     assert!(
-        stderr.contains("invalid value 'mpc' for '--controller"),
+        stderr.contains("invalid value 'pid' for '--controller"),
         "{stderr}"
     );
     assert!(
-        stderr.contains("pd, lqr, smc, flc, all, open-loop"),
+        stderr.contains("pd, lqr, smc, flc, mpc, all, open-loop"),
         "{stderr}"
     );
 }

@@ -1,7 +1,7 @@
 //! `balancebot compare --in-process` (no DDS needed): the report folder holds report.md, both
-//! tables as CSV and the plots; the SVGs are XML with four distinctly coloured series, the PNGs
-//! decode at the expected size and are not blank, the CSVs hold four controllers and the paper's
-//! values.
+//! tables as CSV and the plots; the SVGs are XML with one distinctly coloured series per
+//! controller (the five built-in ones), the PNGs decode at the expected size and are not blank,
+//! the CSVs hold the controllers and the paper's values where it has them.
 
 use balancebot::plot::PLOT_SIZE;
 use std::collections::BTreeSet;
@@ -186,16 +186,17 @@ fn csv_rows(path: &Path) -> Vec<Vec<String>> {
 }
 
 #[test]
-fn the_csvs_hold_four_controllers_beside_the_paper() {
+fn the_csvs_hold_five_controllers_beside_the_paper() {
     let dir = report("paper-linear");
-    let header = "metric,unit,pd,pd_paper,lqr,lqr_paper,smc,smc_paper,flc,flc_paper";
+    let header =
+        "metric,unit,pd,pd_paper,lqr,lqr_paper,smc,smc_paper,flc,flc_paper,mpc,mpc_paper";
     for (file, upper_limits) in [
         ("table4_x.csv", ["1.52", "1", "0.27", "0.09"]),
         ("table5_theta.csv", ["0.98", "1", "0.14", "0.01"]),
     ] {
         let rows = csv_rows(&dir.join(file));
         assert_eq!(rows[0].join(","), header, "{file}");
-        assert!(rows.iter().all(|r| r.len() == 10), "{file}: ragged");
+        assert!(rows.iter().all(|r| r.len() == 12), "{file}: ragged");
         let row = |metric: &str| {
             rows.iter()
                 .find(|r| r[0] == metric)
@@ -208,11 +209,13 @@ fn the_csvs_hold_four_controllers_beside_the_paper() {
             "{file}: paper's upper limits"
         );
         // this run's values are numbers for every controller
-        for column in [2, 4, 6, 8] {
+        for column in [2, 4, 6, 8, 10] {
             upper[column]
                 .parse::<f64>()
                 .unwrap_or_else(|_| panic!("{file}: {:?}", upper[column]));
         }
+        // the paper has no MPC
+        assert_eq!(upper[11], "", "{file}: a paper value for the MPC");
         assert_eq!(row("settling_time")[1], "s");
     }
     // Table 4 is in cm: PD's x ends ≈ 4 cm from where it started
@@ -239,20 +242,20 @@ fn series_colours(svg: &str, min_points: usize) -> Vec<String> {
 }
 
 #[test]
-fn every_svg_has_four_series_of_distinct_colours() {
+fn every_svg_has_five_series_of_distinct_colours() {
     for plant in ["paper-linear", "nonlinear"] {
         let dir = report(plant);
         for stem in PLOTS {
             let svg = read(&dir.join(format!("{stem}.svg")));
             let colours: BTreeSet<String> = series_colours(&svg, 50).into_iter().collect();
-            assert_eq!(colours.len(), 4, "{plant} {stem}: {colours:?}");
+            assert_eq!(colours.len(), 5, "{plant} {stem}: {colours:?}");
             let doc = roxmltree::Document::parse(&svg).unwrap();
             let texts: Vec<String> = doc
                 .descendants()
                 .filter(|n| n.tag_name().name() == "text")
                 .map(|n| n.text().unwrap_or("").trim().to_string())
                 .collect();
-            for label in ["PD", "LQR", "SMC", "FLC"] {
+            for label in ["PD", "LQR", "SMC", "FLC", "MPC"] {
                 assert!(
                     texts.iter().any(|t| t.starts_with(label)),
                     "{plant} {stem}: no legend {label} in {texts:?}"

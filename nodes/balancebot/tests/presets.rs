@@ -12,7 +12,7 @@ fn the_nonlinear_pd_places_the_poles_its_tuning_note_states() {
     assert_eq!(setup.preset, "nonlinear-12v");
     assert!(setup.run.tuning["pd"].starts_with("pole placement"));
     let model = balancebot::model::linear_model(&setup).unwrap();
-    let pd = &setup.controller.pd;
+    let pd = setup.controller.builtin::<controller::pd::PdConfig>();
     let k = RowVector4::new(
         pd.kp * pd.position_loop.kp_rad_per_m,
         pd.kp * pd.position_loop.kd_rad_s_per_m,
@@ -36,8 +36,9 @@ fn the_nonlinear_pd_places_the_poles_its_tuning_note_states() {
         );
     }
     let c = &setup.controller;
-    let lqr =
-        controller::lqr::Lqr::new(&c.lqr, &model, c.control_period_s, c.voltage_limit_v).unwrap();
+    let lqr_config = c.builtin::<controller::lqr::LqrConfig>();
+    let lqr = controller::lqr::Lqr::new(lqr_config, &model, c.control_period_s, c.voltage_limit_v)
+        .unwrap();
     let lqr_k = lqr.gain();
     let differs = (0..4).any(|i| ((k[i] - lqr_k[i]) / lqr_k[i]).abs() > 0.1);
     assert!(differs, "the PD is the LQR's gain again: {k} vs {lqr_k:?}");

@@ -75,6 +75,7 @@ pub use membership::Trapezoid;
 pub use surface::RuleSurface;
 
 use crate::position_loop::PositionLoopConfig;
+use crate::registry::{BuildContext, ControllerSpec};
 use crate::{ControlOutput, Controller, Diagnostics};
 use membership::{CentroidScratch, clipped_centroid};
 use params::{ParamError, Validate};
@@ -587,6 +588,16 @@ pub struct Flc {
     /// Normalised inputs of the last update, for diagnostics.
     last_inputs: Option<(f64, f64)>,
     last_tilt_reference_rad: f64,
+}
+
+impl ControllerSpec for FlcConfig {
+    const NAME: &'static str = "flc";
+    const TITLE: &'static str = "FLC";
+    const SUMMARY: &'static str = "fuzzy controller: error and d(error) sets, a rule table (the paper's Table 2 or a symmetric one), centroid defuzzification";
+
+    fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
+        Ok(Box::new(Flc::new(self, ctx.voltage_limit_v)?))
+    }
 }
 
 impl Flc {

@@ -3,19 +3,26 @@
 //!
 //! Every controller reads a [`plant_sim::State`] in the project's sign convention
 //! (see [`plant_sim::conventions`]) and returns a motor voltage, positive driving forward.
-//! [`config::ControllerConfig`] holds every gain, weight and limit; [`config::build`] turns it
-//! into a boxed controller for the selected [`config::Strategy`].
+//! Each is one file with its `*Config`, registered in [`registry`]; adding one of your own is
+//! described there. [`config::ControllerConfig`] holds every gain, weight and limit of every
+//! registered controller; [`config::ControllerConfig::build`] turns it into a boxed controller
+//! for a [`Strategy`].
 
 pub mod config;
 pub mod flc;
 pub mod lqr;
+pub mod mpc;
 pub mod pd;
 pub mod position_loop;
+pub mod registry;
 pub mod riccati;
 pub mod safety;
 pub mod smc;
+pub mod supervisor;
+pub mod switching;
 
 use plant_sim::State;
+pub use registry::Strategy;
 
 /// What a controller returns each control period.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -35,6 +42,9 @@ pub struct Diagnostics {
     pub fuzzy_activations: Option<Vec<f64>>,
     /// Tilt reference produced by the outer position loop, radians (when one is enabled).
     pub tilt_reference_rad: Option<f64>,
+    /// Anything else a controller reports (name, value), e.g. the MPC's solver counters; the
+    /// controller node puts them on `controller/status`.
+    pub values: Vec<(&'static str, f64)>,
 }
 
 /// A balancing control law. Implementations are deterministic: the same sequence of calls gives

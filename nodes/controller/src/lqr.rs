@@ -14,6 +14,7 @@
 //! drives against `x`); read as diagonal weights it needs no change (`Q` is invariant under the
 //! mapping). The paper does not say which reading it meant; both are supported.
 
+use crate::registry::{BuildContext, ControllerSpec};
 use crate::riccati::{self, RiccatiError};
 use crate::{ControlOutput, Controller, saturate};
 use nalgebra::{Complex, DMatrix, Matrix4, RowVector4};
@@ -154,6 +155,18 @@ fn into_solution(s: riccati::RiccatiSolution) -> LqrSolution {
         p: Matrix4::from_column_slice(s.p.as_slice()),
         residual: s.residual,
         relative_residual: s.relative_residual,
+    }
+}
+
+impl ControllerSpec for LqrConfig {
+    const NAME: &'static str = "lqr";
+    const TITLE: &'static str = "LQR";
+    const SUMMARY: &'static str =
+        "state feedback V = −K·x, K given or solved from Q, R (continuous or discrete Riccati)";
+
+    fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
+        let lqr = Lqr::new(self, ctx.model, ctx.control_period_s, ctx.voltage_limit_v)?;
+        Ok(Box::new(lqr))
     }
 }
 

@@ -15,6 +15,7 @@
 //! would push it further into saturation (conditional integration, an anti-windup).
 
 use crate::position_loop::PositionLoopConfig;
+use crate::registry::{BuildContext, ControllerSpec};
 use crate::{ControlOutput, Controller, Diagnostics, saturate};
 use params::{ParamError, Validate};
 use plant_sim::State;
@@ -58,6 +59,17 @@ impl Validate for PdConfig {
         self.position_loop
             .validate()
             .map_err(|e| e.within("position_loop"))
+    }
+}
+
+impl ControllerSpec for PdConfig {
+    const NAME: &'static str = "pd";
+    const TITLE: &'static str = "PD";
+    const SUMMARY: &'static str =
+        "tilt PD (optionally PID) of the paper's eq. 7, with an optional outer position loop";
+
+    fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
+        Ok(Box::new(Pd::new(self, ctx.voltage_limit_v)?))
     }
 }
 

@@ -5,7 +5,7 @@
 //! `±fall_tilt_limit_rad` (past that angle no controller here can recover and driving the wheels
 //! only makes the fall worse), when an optional tilt-rate or position limit is exceeded, or when
 //! any state component is NaN/∞ (a broken estimator must never reach the motor). The caller is
-//! expected to command 0 V and latch the cutoff until it is reset; [`SafetyLatch`] does that.
+//! expected to command 0 V and latch the cutoff; [`SafetyGate`] does that.
 //!
 //! Sign convention: limits are symmetric, so they hold in any tilt convention; the state is the
 //! project's (`plant_sim::conventions`).
@@ -153,37 +153,57 @@ impl SafetyConfig {
     }
 }
 
-/// Latches the first cutoff: once tripped, every later check fails with the same cutoff until
-/// [`SafetyLatch::reset`], so a robot that fell and bounced back inside the limit stays off.
-#[derive(Clone, Debug, Default)]
-pub struct SafetyLatch {
+/// The cutoff as a control loop applies it, the only one in balancebot (the controller node and
+/// the in-process runner both run it, through [`crate::supervisor::Supervisor`]):
+///
+/// - a non-finite state is refused for that sample only (the next finite one is used);
+/// - a fall (|tilt| past `fall_tilt_limit_rad`), or a tilt-rate or position limit, latches the
+///   cutoff. The latch releases by itself once a finite state is back within every limit and
+///   |tilt| is inside **half** the fall limit: a robot set back upright (or a simulation reset)
+///   resumes, while one lying near the limit does not chatter on and off. Nothing resets it
+///   earlier, on purpose: the only safe state to restart from is near upright.
+#[derive(Clone, Debug)]
+pub struct SafetyGate {
     config: SafetyConfig,
-    tripped: Option<SafetyCutoff>,
+    latched: Option<SafetyCutoff>,
 }
 
-impl SafetyLatch {
-    pub fn new(config: SafetyConfig) -> Self {
-        SafetyLatch {
+impl SafetyGate {
+    pub fn new(config: SafetyConfig) -> SafetyGate {
+        SafetyGate {
             config,
-            tripped: None,
+            latched: None,
         }
     }
 
+    /// New limits; a latched cutoff stays latched until the release condition holds.
+    pub fn set_config(&mut self, config: SafetyConfig) {
+        self.config = config;
+    }
+
+    /// `Ok` when `state` may be controlled, else the cutoff holding (latched or this sample's).
     pub fn check(&mut self, state: &State) -> Result<(), SafetyCutoff> {
-        if let Some(cutoff) = self.tripped {
-            return Err(cutoff);
+        let verdict = self.config.check(state);
+        if let Some(latched) = self.latched {
+            let back_upright =
+                verdict.is_ok() && state.tilt_rad.abs() <= 0.5 * self.config.fall_tilt_limit_rad;
+            if !back_upright {
+                return Err(latched);
+            }
+            self.latched = None;
         }
-        self.config
-            .check(state)
-            .inspect_err(|c| self.tripped = Some(*c))
+        match verdict {
+            Err(cutoff @ SafetyCutoff::NonFiniteState { .. }) => Err(cutoff),
+            Err(cutoff) => {
+                self.latched = Some(cutoff);
+                Err(cutoff)
+            }
+            Ok(()) => Ok(()),
+        }
     }
 
     /// The latched cutoff, if any.
-    pub fn tripped(&self) -> Option<SafetyCutoff> {
-        self.tripped
-    }
-
-    pub fn reset(&mut self) {
-        self.tripped = None;
+    pub fn latched(&self) -> Option<SafetyCutoff> {
+        self.latched
     }
 }

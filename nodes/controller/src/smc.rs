@@ -46,6 +46,7 @@
 //! output is saturated and clamped to `±integral_limit_rad_s`.
 
 use crate::position_loop::PositionLoopConfig;
+use crate::registry::{BuildContext, ControllerSpec};
 use crate::{ControlOutput, Controller, Diagnostics, saturate};
 use nalgebra::{RowVector4, Vector4};
 use params::{ParamError, Validate};
@@ -125,6 +126,17 @@ impl Validate for SmcConfig {
         self.position_loop
             .validate()
             .map_err(|e| e.within("position_loop"))
+    }
+}
+
+impl ControllerSpec for SmcConfig {
+    const NAME: &'static str = "smc";
+    const TITLE: &'static str = "SMC";
+    const SUMMARY: &'static str = "sliding-mode control on the paper's eq. 26 surface (dynamic extension: the law acts on dV/dt)";
+
+    fn build(&self, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>, ParamError> {
+        let smc = Smc::new(self, ctx.model, ctx.control_period_s, ctx.voltage_limit_v)?;
+        Ok(Box::new(smc))
     }
 }
 

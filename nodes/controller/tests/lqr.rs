@@ -1,7 +1,8 @@
 //! LQR: Table 3 read as a gain and as weights, on both models, and the controller law.
 
 use controller::Controller;
-use controller::config::{ControllerConfig, Strategy, build};
+use controller::Strategy;
+use controller::config::ControllerConfig;
 use controller::lqr::{
     Lqr, LqrConfig, LqrMode, closed_loop_eigenvalues, solve_discrete_gain, solve_gain,
 };
@@ -195,22 +196,12 @@ fn config_deserialises_kebab_case_mode() {
 
 #[test]
 fn factory_reports_lqr_keys_with_their_section() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/presets/paper.yaml"
-    ));
-    let Ok(text) = text else { return };
+    let text = include_str!("../../../config/presets/paper.yaml");
     let mut set = params::ParameterSet::new();
-    set.load_str(&text, "paper.yaml").unwrap();
-    let Ok(mut config) = set.read::<ControllerConfig>("controller", "") else {
-        return;
-    };
-    config.lqr.r = -1.0;
-    assert_eq!(
-        build(Strategy::Lqr, &config, &paper_eq5())
-            .err()
-            .unwrap()
-            .key,
-        "lqr.r"
-    );
+    set.load_str(text, "paper.yaml").unwrap();
+    let mut config = ControllerConfig::read(&set, "controller", &["run"]).unwrap();
+    let lqr = *config.builtin::<LqrConfig>();
+    config.set_law(LqrConfig { r: -1.0, ..lqr });
+    let error = config.build(Strategy::LQR, &paper_eq5()).err().unwrap();
+    assert_eq!(error.key, "lqr.r");
 }

@@ -1,6 +1,6 @@
 //! The safety cutoff is a tested error path: fall, rate and position limits, non-finite state.
 
-use controller::safety::{SafetyConfig, SafetyCutoff, SafetyLatch};
+use controller::safety::{SafetyConfig, SafetyCutoff, SafetyGate};
 use params::Validate;
 use plant_sim::State;
 
@@ -98,18 +98,24 @@ fn optional_limits() {
 }
 
 #[test]
-fn latch_holds_the_first_cutoff_until_reset() {
-    let mut latch = SafetyLatch::new(SafetyConfig::default());
-    assert_eq!(latch.check(&State::UPRIGHT), Ok(()));
-    let fallen = State {
-        tilt_rad: 1.0,
+fn the_gate_latches_a_fall_until_the_tilt_is_back_inside_half_the_limit() {
+    let mut gate = SafetyGate::new(SafetyConfig::default());
+    let limit = SafetyConfig::default().fall_tilt_limit_rad;
+    let tilted = |tilt_rad: f64| State {
+        tilt_rad,
         ..State::UPRIGHT
     };
-    let first = latch.check(&fallen).unwrap_err();
-    assert_eq!(latch.check(&State::UPRIGHT), Err(first));
-    assert_eq!(latch.tripped(), Some(first));
-    latch.reset();
-    assert_eq!(latch.check(&State::UPRIGHT), Ok(()));
+    assert_eq!(gate.check(&State::UPRIGHT), Ok(()));
+    let first = gate.check(&tilted(limit + 0.2)).unwrap_err();
+    assert!(matches!(first, SafetyCutoff::Fallen { .. }));
+    // back inside the limit, not inside half of it: still the first cutoff
+    assert_eq!(gate.check(&tilted(0.6 * limit)), Err(first));
+    assert_eq!(gate.latched(), Some(first));
+    assert_eq!(gate.check(&tilted(0.4 * limit)), Ok(()));
+    assert_eq!(gate.latched(), None);
+    // a non-finite sample is refused alone, not latched
+    assert!(gate.check(&tilted(f64::NAN)).is_err());
+    assert_eq!(gate.check(&tilted(0.1)), Ok(()));
 }
 
 #[test]

@@ -1,11 +1,12 @@
 //! The controller node's command line: no options of its own beyond `--help`/`--version`;
 //! everything else is a ROS 2 parameter (`--ros-args -p …`, `--params-file …`).
 
-use clap::Parser;
 use clap::error::ErrorKind;
+use clap::{CommandFactory, FromArgMatches, Parser};
+use controller::registry;
 
-const ABOUT: &str = "balancebot's controller node: balances the robot with PD, LQR, SMC or FLC, \
-switchable at run time without a voltage jump";
+const ABOUT: &str = "balancebot's controller node: balances the robot with any registered \
+controller (PD, LQR, SMC, FLC, MPC, …), switchable at run time without a voltage jump";
 
 const HELP: &str = "\
 Reads the robot's state, answers with a motor voltage, publishes its own status.
@@ -28,13 +29,14 @@ TOPICS (relative names, remappable with -r)
   pub  controller/status  balancebot_msgs/msg/ControllerStatus    every run.status_period_s
 
 SERVICES
-  controller/set_strategy  balancebot_msgs/srv/SetStrategy  {strategy: pd|lqr|smc|flc}
+  controller/set_strategy  balancebot_msgs/srv/SetStrategy  {strategy: {STRATEGIES}}
                            framing run.service_framing (enhanced|cyclone)
   /controller/{get,set,list,describe}_parameters, …  ros2-client's parameter services
                            (Enhanced framing): `ros2 param set /controller strategy smc`
 
 PARAMETERS (node `controller`; built-in defaults: config/presets/nonlinear-12v.yaml)
-  strategy, control_period_s, voltage_limit_v, pd.*, lqr.*, smc.*, flc.*, safety.*
+  strategy, control_period_s, voltage_limit_v, safety.*, and one section per controller
+  ({SECTIONS})
       the controller library's ControllerConfig. Every key can be set at run time except
       control_period_s; a set is validated by building every strategy from the candidate
       configuration (a new lqr.q_diagonal / lqr.r re-solves the LQR gain) and refused
@@ -58,18 +60,37 @@ SAFETY
   is back inside half the limit). Bad samples and refused parameter sets are counted in
   status rejected_inputs / last_rejection; the loop goes on.
 
-SIGINT/SIGTERM stop the node cleanly (exit 0).
+CONTROLLERS (the registry; a binary made with controller_node::run_with adds its own)
+{CONTROLLERS}
+SIGINT/SIGTERM/SIGHUP stop the node cleanly (exit 0).
 
 USAGE
   controller [--ros-args [-r from:=to] [-p name:=value] [--params-file FILE] …]";
 
 #[derive(Parser)]
-#[command(name = "controller", version, about = ABOUT, long_about = None, after_help = HELP)]
+#[command(name = "controller", version, about = ABOUT, long_about = None)]
 struct Options {}
+
+/// The help text with the registered controllers filled in.
+fn help() -> String {
+    let kinds = registry::kinds();
+    let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+    let list: String = kinds
+        .iter()
+        .map(|k| format!("  {:<16}{}\n", k.name(), k.summary()))
+        .collect();
+    HELP.replace("{STRATEGIES}", &names.join("|"))
+        .replace("{SECTIONS}", &format!("{}.*", names.join(".*, ")))
+        .replace("{CONTROLLERS}", &list)
+}
 
 /// Parses the node's own arguments; `Ok(false)` when `--help` or `--version` was printed.
 pub fn parse(own_args: &[String]) -> Result<bool, String> {
-    match Options::try_parse_from(own_args) {
+    let parsed = Options::command()
+        .after_help(help())
+        .try_get_matches_from(own_args)
+        .and_then(|m| Options::from_arg_matches(&m));
+    match parsed {
         Ok(Options {}) => Ok(true),
         Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
             let _ = e.print();

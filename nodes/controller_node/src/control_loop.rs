@@ -1,109 +1,64 @@
-//! One control period of the node, without I/O: safety gate, position offset, switching
-//! controller, rejection bookkeeping and the status message.
+//! The node's control period: [`controller::supervisor::Supervisor`] (safety gate, bumpless
+//! switching, position offset, rejections — the same code as the in-process runner) plus what
+//! only a node has: a realtime clock that decides when the newest state is too old
+//! ([`stale_hold`]), the measured compute time, and the status message.
 
-use crate::safety_gate::SafetyGate;
-use crate::switching::SwitchingController;
 use balancebot_msgs::ControllerStatus;
 use balancebot_msgs::std_msgs::Header;
 use controller::ControlOutput;
-use controller::config::{ControllerConfig, Strategy};
-use params::ParamError;
+use controller::supervisor::{Hold, Supervisor};
 use plant_sim::State;
-use rosnode::throttle::shape;
 use std::time::{Duration, Instant};
 
-/// What made the loop command zero this period.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Hold {
-    /// Realtime: the newest state is too old (or there is none).
-    Stale(String),
+/// Why the newest state is too old to control with, if it is: `age` is how long ago it was
+/// received (`None`: never), the limit `stale_state_periods` control periods.
+pub fn stale_hold(age: Option<Duration>, stale_state_periods: u32, period_s: f64) -> Option<Hold> {
+    let limit_s = f64::from(stale_state_periods) * period_s;
+    match age {
+        None => Some(Hold {
+            kind: "no state",
+            reason: "no state received yet".to_string(),
+        }),
+        Some(age) if age.as_secs_f64() > limit_s => Some(Hold {
+            kind: "stale state",
+            reason: format!(
+                "stale state: newest is {:.1} ms old (limit {stale_state_periods} periods = {:.1} ms)",
+                age.as_secs_f64() * 1e3,
+                limit_s * 1e3
+            ),
+        }),
+        Some(_) => None,
+    }
 }
 
-/// The node's control loop state.
+/// The supervisor, timed, and its status.
 pub struct ControlLoop {
-    switching: SwitchingController,
-    gate: SafetyGate,
-    /// The previous period commanded zero for safety: the next active one restarts bumplessly.
-    cut_off: bool,
-    cutoff_reason: String,
-    last_output: ControlOutput,
+    supervisor: Supervisor,
     last_compute_time: Duration,
-    rejected_inputs: u32,
-    last_rejection: String,
-    /// Lines to log, drained by the node after each call.
-    log_lines: Vec<String>,
+}
+
+impl std::ops::Deref for ControlLoop {
+    type Target = Supervisor;
+    fn deref(&self) -> &Supervisor {
+        &self.supervisor
+    }
+}
+
+impl std::ops::DerefMut for ControlLoop {
+    fn deref_mut(&mut self) -> &mut Supervisor {
+        &mut self.supervisor
+    }
 }
 
 impl ControlLoop {
-    pub fn new(switching: SwitchingController) -> ControlLoop {
-        let gate = SafetyGate::new(switching.config().safety);
+    pub fn new(supervisor: Supervisor) -> ControlLoop {
         ControlLoop {
-            switching,
-            gate,
-            cut_off: false,
-            cutoff_reason: String::new(),
-            last_output: ControlOutput::default(),
+            supervisor,
             last_compute_time: Duration::ZERO,
-            rejected_inputs: 0,
-            last_rejection: String::new(),
-            log_lines: Vec::new(),
         }
     }
 
-    pub fn switching(&self) -> &SwitchingController {
-        &self.switching
-    }
-
-    pub fn strategy(&self) -> Strategy {
-        self.switching.strategy()
-    }
-
-    pub fn is_active(&self) -> bool {
-        !self.cut_off
-    }
-
-    pub fn cutoff_reason(&self) -> &str {
-        &self.cutoff_reason
-    }
-
-    pub fn rejected_inputs(&self) -> u32 {
-        self.rejected_inputs
-    }
-
-    pub fn last_rejection(&self) -> &str {
-        &self.last_rejection
-    }
-
-    /// Counts and remembers a refused input (bad sample, bad parameter set); the loop goes on.
-    pub fn reject(&mut self, why: impl Into<String>) {
-        let why = why.into();
-        self.rejected_inputs = self.rejected_inputs.saturating_add(1);
-        self.log_lines.push(format!("rejected: {why}"));
-        self.last_rejection = why;
-    }
-
-    /// The log lines produced since the last call.
-    pub fn take_log_lines(&mut self) -> Vec<String> {
-        std::mem::take(&mut self.log_lines)
-    }
-
-    /// Applies a validated configuration (strategy, gains, limits), bumplessly.
-    pub fn reconfigure(&mut self, config: ControllerConfig) -> Result<(), ParamError> {
-        let before = self.switching.strategy();
-        self.switching.reconfigure(config)?;
-        self.gate.set_config(self.switching.config().safety);
-        if self.switching.strategy() != before {
-            self.log_lines.push(format!(
-                "strategy {} → {} (bumpless)",
-                before.name(),
-                self.switching.strategy().name()
-            ));
-        }
-        Ok(())
-    }
-
-    /// One control period on `state` (as measured, before the position offset) with the
-    /// disturbance's position-reference offset `position_offset_m`.
+    /// [`Supervisor::step`], timed (a held period computes nothing).
     pub fn step(
         &mut self,
         state: &State,
@@ -111,78 +66,38 @@ impl ControlLoop {
         period_s: f64,
         hold: Option<Hold>,
     ) -> ControlOutput {
-        let cutoff = match hold {
-            Some(Hold::Stale(reason)) => Some(reason),
-            None => match self.gate.check(state) {
-                Ok(()) => None,
-                Err(cutoff) => {
-                    if !state.is_finite() {
-                        self.reject(format!("state not finite: {state:?}"));
-                    }
-                    Some(cutoff.to_string())
-                }
-            },
+        let held = hold.is_some();
+        let started = Instant::now();
+        let output = self
+            .supervisor
+            .step(state, position_offset_m, period_s, hold);
+        self.last_compute_time = if held {
+            Duration::ZERO
+        } else {
+            started.elapsed()
         };
-        let output = match cutoff {
-            Some(reason) => {
-                // Logged when the cause changes, not its numbers: a stale state's age (or a
-                // fall's tilt) differs every period and would otherwise log a line a period.
-                if !self.cut_off || shape(&reason) != shape(&self.cutoff_reason) {
-                    self.log_lines.push(format!("commanding 0 V: {reason}"));
-                }
-                self.cut_off = true;
-                self.cutoff_reason = reason;
-                self.last_compute_time = Duration::ZERO;
-                ControlOutput::default()
-            }
-            None => {
-                if std::mem::take(&mut self.cut_off) {
-                    self.log_lines.push(format!(
-                        "control resumes after: {}",
-                        std::mem::take(&mut self.cutoff_reason)
-                    ));
-                    self.switching.restart_from(self.last_output.voltage_v);
-                }
-                // As the in-process runner: a position-reference offset shifts the position the
-                // controller sees the other way (the controllers regulate to x = 0).
-                let mut measured = *state;
-                measured.position_m -= position_offset_m;
-                let started = Instant::now();
-                let output = self.switching.update(&measured, period_s);
-                self.last_compute_time = started.elapsed();
-                if output.voltage_v.is_finite() {
-                    output
-                } else {
-                    self.reject(format!(
-                        "{} returned a non-finite voltage for {measured:?}",
-                        self.strategy().name()
-                    ));
-                    self.switching.restart_from(0.0);
-                    ControlOutput::default()
-                }
-            }
-        };
-        self.last_output = output;
         output
     }
 
     /// The status after the last step; `loop_period_s` is the measured step period.
     pub fn status(&self, header: Header, loop_period_s: f64) -> ControllerStatus {
-        let diagnostics = self.switching.diagnostics();
+        let s = &self.supervisor;
+        let diagnostics = s.diagnostics();
+        let output = s.last_output();
         ControllerStatus {
             header,
-            strategy: self.strategy().name().to_string(),
-            active: !self.cut_off,
-            cutoff_reason: self.cutoff_reason.clone(),
-            saturated: self.last_output.saturated,
-            voltage: self.last_output.voltage_v,
+            strategy: s.strategy().name().to_string(),
+            active: s.is_active(),
+            cutoff_reason: s.cutoff_reason().to_string(),
+            saturated: output.saturated,
+            voltage: output.voltage_v,
             sliding_surface: diagnostics.sliding_surface.unwrap_or(f64::NAN),
             fuzzy_activations: diagnostics.fuzzy_activations.unwrap_or_default(),
             tilt_reference: diagnostics.tilt_reference_rad.unwrap_or(0.0),
             loop_period: loop_period_s,
             compute_time: self.last_compute_time.as_secs_f64(),
-            rejected_inputs: self.rejected_inputs,
-            last_rejection: self.last_rejection.clone(),
+            rejected_inputs: s.rejected_inputs(),
+            last_rejection: s.last_rejection().to_string(),
         }
     }
 }
@@ -191,18 +106,31 @@ impl ControlLoop {
 mod tests {
     use super::*;
     use crate::run_config::RunConfig;
-    use crate::safety_gate::stale_reason;
+    use controller::config::ControllerConfig;
 
     fn control_loop() -> ControlLoop {
         let mut set = params::ParameterSet::new();
-        set.load_str(
-            include_str!("../../../config/presets/nonlinear-12v.yaml"),
-            "preset",
-        )
-        .unwrap();
-        let config: ControllerConfig = set.read_excluding("controller", "", &["run"]).unwrap();
+        set.load_str(crate::node::BUILTIN_PARAMETERS, "preset")
+            .unwrap();
+        let config = ControllerConfig::read(&set, "controller", &["run"]).unwrap();
         let model = RunConfig::default().design_model().unwrap();
-        ControlLoop::new(SwitchingController::new(config, model, 0.1).unwrap())
+        ControlLoop::new(Supervisor::build(config, model, 0.1).unwrap())
+    }
+
+    fn stale_reason(age: Option<Duration>, periods: u32, period_s: f64) -> Option<String> {
+        stale_hold(age, periods, period_s).map(|h| h.reason)
+    }
+
+    fn held(reason: &str) -> Option<Hold> {
+        let kind = if reason.starts_with("stale") {
+            "stale state"
+        } else {
+            "no state"
+        };
+        Some(Hold {
+            kind,
+            reason: reason.to_string(),
+        })
     }
 
     fn tilted(tilt_rad: f64) -> State {
@@ -220,7 +148,7 @@ mod tests {
         let reason = stale_reason(Some(ms(6)), 5, 0.001).unwrap();
         assert!(reason.contains("stale"), "{reason}");
         assert!(stale_reason(None, 5, 0.001).unwrap().contains("no state"));
-        let output = control.step(&tilted(0.05), 0.0, 0.001, Some(Hold::Stale(reason.clone())));
+        let output = control.step(&tilted(0.05), 0.0, 0.001, held(&reason));
         assert_eq!(output, ControlOutput::default());
         let status = control.status(Header::default(), 0.001);
         assert!(!status.active);
@@ -237,7 +165,7 @@ mod tests {
         let mut control = control_loop();
         for age_ms in 30..3_030u64 {
             let reason = stale_reason(Some(Duration::from_millis(age_ms)), 20, 0.001).unwrap();
-            control.step(&tilted(0.0), 0.0, 0.001, Some(Hold::Stale(reason)));
+            control.step(&tilted(0.0), 0.0, 0.001, held(&reason));
         }
         let lines = control.take_log_lines();
         assert_eq!(lines.len(), 1, "{lines:?}");
@@ -246,12 +174,7 @@ mod tests {
             "{lines:?}"
         );
         // A different cause is news.
-        control.step(
-            &tilted(0.0),
-            0.0,
-            0.001,
-            Some(Hold::Stale("no state received yet".into())),
-        );
+        control.step(&tilted(0.0), 0.0, 0.001, held("no state received yet"));
         assert_eq!(control.take_log_lines().len(), 1);
     }
 

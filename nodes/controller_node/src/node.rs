@@ -1,18 +1,18 @@
 //! The controller node's DDS shell: parameters, endpoints, and the lockstep and realtime loops
 //! around [`ControlLoop`].
 
-use crate::control_loop::{ControlLoop, Hold};
+use crate::control_loop::{ControlLoop, stale_hold};
 use crate::ros_params::{ParameterEvent, ParameterGate, declared_parameters};
 use crate::run_config::{RunConfig, TimeMode};
-use crate::safety_gate::stale_reason;
-use crate::switching::SwitchingController;
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::std_msgs::Header;
 use balancebot_msgs::{
     AppliedDisturbance, ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse,
     StateEstimate, VoltageCommand,
 };
-use controller::config::{ControllerConfig, Strategy};
+use controller::config::ControllerConfig;
+use controller::supervisor::Supervisor;
+use controller::{Strategy, registry};
 use plant_sim::State;
 use ros2_client::{NodeOptions, ParameterValue};
 use rosnode::{
@@ -28,7 +28,8 @@ pub const NODE_NAME: &str = "controller";
 
 /// The base configuration before `--params-file` and `-p`: the preset for the Table-1 plant,
 /// so the node runs without any file. Only its `controller` section is read.
-const BUILTIN_PARAMETERS: &str = include_str!("../../../config/presets/nonlinear-12v.yaml");
+pub(crate) const BUILTIN_PARAMETERS: &str =
+    include_str!("../../../config/presets/nonlinear-12v.yaml");
 
 /// How long one wait for a state blocks, so services and parameters stay served (lockstep).
 const LOCKSTEP_WAIT_LIMIT: Duration = Duration::from_millis(5);
@@ -67,6 +68,12 @@ pub fn run() -> Result<bool, String> {
     let mut setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
     // Built-in defaults under any parameter file, as ROS 2 declared defaults are: the presets
     // set the same keys (a test checks), so a file that names a preset replaces them all.
+    if let Some(defaults) = registry::defaults_file(NODE_NAME) {
+        setup
+            .parameters
+            .load_str(&defaults, "the registered controllers' defaults")
+            .map_err(|e| e.to_string())?;
+    }
     setup
         .parameters
         .load_str(
@@ -88,15 +95,13 @@ pub fn run() -> Result<bool, String> {
     })
     .map_err(|e| e.to_string())?;
     let run: RunConfig = node.read_params("run").map_err(|e| e.to_string())?;
-    let config: ControllerConfig = node
-        .parameters()
-        .read_excluding(node.name(), "", &["run"])
+    let config = ControllerConfig::read(node.parameters(), node.name(), &["run"])
         .map_err(|e| e.to_string())?;
     let model = run
         .design_model()
         .map_err(|e| format!("run.{}", e).replacen("run.", "design model: run.", 1))?;
     let period_s = config.control_period_s;
-    let switching = SwitchingController::new(config, model, run.bumpless_time_constant_s)
+    let supervisor = Supervisor::build(config, model, run.bumpless_time_constant_s)
         .map_err(|e| format!("controller: {e}"))?;
     if let Some(framing) = run.service_framing {
         node.set_service_framing(framing.to_service_framing());
@@ -130,7 +135,7 @@ pub fn run() -> Result<bool, String> {
                 TimeMode::Lockstep => "lockstep",
                 TimeMode::Realtime => "realtime",
             },
-            switching.strategy().name(),
+            supervisor.strategy().name(),
             period_s,
             run.design_model,
             node.service_framing()
@@ -144,7 +149,7 @@ pub fn run() -> Result<bool, String> {
         commands,
         status,
         set_strategy,
-        control: ControlLoop::new(switching),
+        control: ControlLoop::new(supervisor),
         run,
         period_s,
         stop,
@@ -258,7 +263,7 @@ impl Io {
     }
 
     fn set_strategy_response(&mut self, requested: &str) -> SetStrategyResponse {
-        let allowed = Strategy::ALL.map(Strategy::name).join(", ");
+        let allowed = registry::names();
         let Some(strategy) = Strategy::parse(requested.trim()) else {
             let message = format!("unknown strategy '{requested}'; allowed: {allowed}");
             self.control.reject(format!("SetStrategy: {message}"));
@@ -521,18 +526,15 @@ impl Io {
                 let age = newest
                     .as_ref()
                     .map(|(_, received)| now.saturating_duration_since(*received));
-                match stale_reason(age, self.run.stale_state_periods, self.period_s) {
-                    Some(reason) => {
+                match stale_hold(age, self.run.stale_state_periods, self.period_s) {
+                    Some(hold) => {
                         self.drain_disturbances(None, |_, offset| offset_m = offset);
                         let state = newest
                             .as_ref()
                             .map_or(State::UPRIGHT, |(message, _)| to_state(message));
-                        let output = self.control.step(
-                            &state,
-                            offset_m,
-                            self.period_s,
-                            Some(Hold::Stale(reason)),
-                        );
+                        let output = self
+                            .control
+                            .step(&state, offset_m, self.period_s, Some(hold));
                         if let Some((message, _)) = &newest {
                             self.publish_command(message.header.stamp, output);
                         }

@@ -199,10 +199,9 @@ impl ParameterGate {
                 "{name} is read at start-up only; restart the node to change it"
             ));
         }
-        let config: ControllerConfig = candidate
-            .read_excluding(&self.node, "", &[RUN_GROUP])
+        let config = ControllerConfig::read(&candidate, &self.node, &[RUN_GROUP])
             .map_err(|e| e.to_string())?;
-        crate::switching::check_candidate(&config, &self.model)
+        controller::switching::check_candidate(&config, &self.model)
             .map_err(|e| format!("parameter set refused: {e}"))?;
         Ok((candidate, config, !unchanged))
     }
@@ -303,7 +302,8 @@ mod tests {
         gate.apply("lqr.q_diagonal", &q).unwrap();
         match events.try_recv().unwrap() {
             ParameterEvent::Applied { config, .. } => {
-                assert_eq!(config.lqr.q_diagonal, [500.0, 0.0, 10.0, 1.0])
+                let lqr = config.builtin::<controller::lqr::LqrConfig>();
+                assert_eq!(lqr.q_diagonal, [500.0, 0.0, 10.0, 1.0])
             }
             other => panic!("{other:?}"),
         }

@@ -8,7 +8,7 @@ use balancebot_msgs::{
     ControllerStatus, SetStrategy, SetStrategyRequest, SetStrategyResponse, StateEstimate,
     VoltageCommand,
 };
-use controller::config::{self, ControllerConfig};
+use controller::config::ControllerConfig;
 use controller_node::run_config::RunConfig;
 use params::ParameterSet;
 use rosnode::{Client, DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
@@ -119,7 +119,7 @@ impl Harness {
 fn preset_config() -> ControllerConfig {
     let mut set = ParameterSet::new();
     set.load_str(PRESET, "preset").unwrap();
-    set.read_excluding("controller", "", &["run"]).unwrap()
+    ControllerConfig::read(&set, "controller", &["run"]).unwrap()
 }
 
 #[test]
@@ -175,7 +175,7 @@ fn lockstep_answers_each_stamp_once_with_the_in_process_voltage() {
     // The in-process reference: the same controller on the same sequence.
     let config = preset_config();
     let model = RunConfig::default().design_model().unwrap();
-    let mut reference = config::build(config.strategy, &config, &model).unwrap();
+    let mut reference = config.build(config.strategy, &model).unwrap();
     let period_s = config.control_period_s;
     let expected = |reference: &mut Box<dyn controller::Controller>, k: u32| {
         let s = state(k);

@@ -293,6 +293,34 @@ impl ParameterSet {
         Ok(value)
     }
 
+    /// Checks that every key of `node` under `prefix` lies in one of the `allowed` groups (its
+    /// first dotted part). For a section whose groups are only known at run time (a registry of
+    /// plug-ins), so that a typo still gets the one-line "unknown key" error naming the file.
+    pub fn check_groups(
+        &self,
+        node: &str,
+        prefix: &str,
+        allowed: &[&str],
+    ) -> Result<(), ConfigError> {
+        let merged = self.merged(node);
+        for key in merged.keys() {
+            let Some(rest) = under(key, prefix) else {
+                continue;
+            };
+            let group = rest.split('.').next().unwrap_or(rest);
+            if !allowed.contains(&group) {
+                let list: Vec<String> = allowed.iter().map(|g| format!("`{g}`")).collect();
+                return Err(self.error_at(
+                    node,
+                    &join(prefix, group),
+                    &format!("unknown key; allowed keys here: {}", list.join(", ")),
+                    &merged,
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The dotted keys set for `node` (wildcard section and its own), sorted.
     pub fn keys(&self, node: &str) -> Vec<String> {
         self.merged(node).into_keys().collect()

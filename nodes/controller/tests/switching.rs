@@ -1,12 +1,14 @@
 //! Bumpless switching along a closed-loop simulation of the nonlinear plant: PD → LQR → SMC →
-//! FLC keeps the robot up, the command continuous at each switch, and each later step within
+//! FLC → MPC → PD keeps the robot up, the command continuous at each switch, and each later step within
 //! the documented bound.
 
-use controller::config::{self, ControllerConfig, Strategy};
-use controller_node::run_config::RunConfig;
-use controller_node::switching::{SwitchingController, transfer_step_bound_v};
+use controller::Strategy;
+use controller::config::ControllerConfig;
+use controller::lqr::LqrConfig;
+use controller::switching::{SwitchingController, transfer_step_bound_v};
 use params::ParameterSet;
 use plant_sim::PlantInput;
+use plant_sim::linearize::{LinearModel, linearize_upright};
 use plant_sim::params::{InitialState, PlantConfig};
 use plant_sim::simulator::Simulator;
 
@@ -16,7 +18,13 @@ const TAU_S: f64 = 0.1;
 fn preset_config() -> ControllerConfig {
     let mut set = ParameterSet::new();
     set.load_str(PRESET, "preset").unwrap();
-    set.read_excluding("controller", "", &["run"]).unwrap()
+    ControllerConfig::read(&set, "controller", &["run"]).unwrap()
+}
+
+/// The Table-1 nonlinear plant linearised at upright (the preset's design model).
+fn design_model() -> LinearModel {
+    let plant = PlantConfig::default().build_plant().unwrap();
+    linearize_upright(plant.as_ref())
 }
 
 fn simulator(initial_tilt_rad: f64) -> Simulator {
@@ -33,18 +41,20 @@ fn simulator(initial_tilt_rad: f64) -> Simulator {
 }
 
 #[test]
-fn switching_pd_lqr_smc_flc_is_bumpless_and_keeps_the_robot_up() {
+fn switching_pd_lqr_smc_flc_mpc_and_back_is_bumpless_and_keeps_the_robot_up() {
     let mut config = preset_config();
-    config.strategy = Strategy::Pd;
+    config.strategy = Strategy::PD;
     let period_s = config.control_period_s;
-    let model = RunConfig::default().design_model().unwrap();
+    let model = design_model();
     let mut switching = SwitchingController::new(config.clone(), model, TAU_S).unwrap();
     let mut sim = simulator(0.08);
     // (period index, strategy): switch while the robot still moves, so the laws disagree.
     let switches = [
-        (40, Strategy::Lqr),
-        (120, Strategy::Smc),
-        (250, Strategy::Flc),
+        (40, Strategy::LQR),
+        (120, Strategy::SMC),
+        (250, Strategy::FLC),
+        (330, Strategy::MPC),
+        (420, Strategy::PD),
     ];
     let periods = 2500;
     let mut voltages_v = Vec::with_capacity(periods);
@@ -59,7 +69,7 @@ fn switching_pd_lqr_smc_flc_is_bumpless_and_keeps_the_robot_up() {
             assert_eq!(switching.strategy(), strategy);
             let mut candidate = config.clone();
             candidate.strategy = strategy;
-            shadow = Some(config::build(strategy, &candidate, &model).unwrap());
+            shadow = Some(candidate.build(strategy, &model).unwrap());
             shadow_outputs_v.push(Vec::new());
         }
         let state = sim.state();
@@ -121,9 +131,9 @@ fn switching_pd_lqr_smc_flc_is_bumpless_and_keeps_the_robot_up() {
 #[test]
 fn without_a_switch_the_output_is_the_controllers_bit_for_bit() {
     let config = preset_config();
-    let model = RunConfig::default().design_model().unwrap();
+    let model = design_model();
     let mut switching = SwitchingController::new(config.clone(), model, TAU_S).unwrap();
-    let mut plain = config::build(config.strategy, &config, &model).unwrap();
+    let mut plain = config.build(config.strategy, &model).unwrap();
     let mut sim = simulator(0.05);
     for _ in 0..500 {
         let state = sim.state();
@@ -144,7 +154,7 @@ fn without_a_switch_the_output_is_the_controllers_bit_for_bit() {
 #[test]
 fn a_new_lqr_weight_re_solves_the_gain_bumplessly() {
     let config = preset_config();
-    let model = RunConfig::default().design_model().unwrap();
+    let model = design_model();
     let mut switching = SwitchingController::new(config.clone(), model, TAU_S).unwrap();
     let state = plant_sim::State {
         tilt_rad: 0.03,
@@ -152,7 +162,9 @@ fn a_new_lqr_weight_re_solves_the_gain_bumplessly() {
     };
     let before = switching.update(&state, config.control_period_s).voltage_v;
     let mut heavier = config.clone();
-    heavier.lqr.q_diagonal[2] *= 20.0;
+    let mut lqr = *config.builtin::<LqrConfig>();
+    lqr.q_diagonal[2] *= 20.0;
+    heavier.set_law(lqr);
     switching.reconfigure(heavier.clone()).unwrap();
     let at_switch = switching.update(&state, config.control_period_s).voltage_v;
     assert!((at_switch - before).abs() < 1e-12);
@@ -163,10 +175,10 @@ fn a_new_lqr_weight_re_solves_the_gain_bumplessly() {
     );
     // An invalid candidate changes nothing.
     let mut bad = heavier;
-    bad.lqr.r = -1.0;
+    bad.set_law(LqrConfig { r: -1.0, ..lqr });
     assert!(switching.reconfigure(bad).is_err());
     assert_eq!(
-        switching.config().lqr.q_diagonal[2],
-        config.lqr.q_diagonal[2] * 20.0
+        switching.config().builtin::<LqrConfig>().q_diagonal[2],
+        config.builtin::<LqrConfig>().q_diagonal[2] * 20.0
     );
 }

@@ -19,8 +19,9 @@
 //! Without a switch the output is the active controller's output, bit for bit (no offset is
 //! added, not even `+0.0`), so a lockstep run reproduces the in-process runner exactly.
 
-use controller::config::{self, ControllerConfig, Strategy};
-use controller::{ControlOutput, Controller, Diagnostics, saturate};
+use crate::Strategy;
+use crate::config::ControllerConfig;
+use crate::{ControlOutput, Controller, Diagnostics, saturate};
 use params::{ParamError, Validate};
 use plant_sim::State;
 use plant_sim::linearize::LinearModel;
@@ -45,8 +46,8 @@ pub fn check_candidate(
     model: &LinearModel,
 ) -> Result<(), ParamError> {
     candidate.validate()?;
-    for strategy in Strategy::ALL {
-        config::build(strategy, candidate, model)?;
+    for strategy in candidate.strategies() {
+        candidate.build(strategy, model)?;
     }
     Ok(())
 }
@@ -80,7 +81,29 @@ impl SwitchingController {
         bumpless_time_constant_s: f64,
     ) -> Result<SwitchingController, ParamError> {
         check_candidate(&config, &model)?;
-        let active = config::build(config.strategy, &config, &model)?;
+        let active = config.build(config.strategy, &model)?;
+        Ok(SwitchingController {
+            config,
+            model,
+            active,
+            bumpless_time_constant_s,
+            transfer_armed: false,
+            transfer: None,
+            last_output: ControlOutput::default(),
+        })
+    }
+
+    /// Builds `strategy` alone (the others are checked when a switch asks for them): for a
+    /// run that does not plan to switch, such as the in-process runner's.
+    pub fn for_strategy(
+        mut config: ControllerConfig,
+        strategy: Strategy,
+        model: LinearModel,
+        bumpless_time_constant_s: f64,
+    ) -> Result<SwitchingController, ParamError> {
+        config.validate()?;
+        config.strategy = strategy;
+        let active = config.build(strategy, &model)?;
         Ok(SwitchingController {
             config,
             model,
@@ -131,7 +154,7 @@ impl SwitchingController {
 
     /// Applies a new configuration. A change of the safety limits alone keeps the controller;
     /// any other change rebuilds the (possibly new) active strategy through
-    /// [`config::build`] (so a new `lqr.q_diagonal`/`lqr.r` re-solves the gain) and hands
+    /// [`ControllerConfig::build`] (so a new `lqr.q_diagonal`/`lqr.r` re-solves the gain) and hands
     /// over bumplessly. An invalid configuration changes nothing.
     pub fn reconfigure(&mut self, candidate: ControllerConfig) -> Result<(), ParamError> {
         if candidate == self.config {
@@ -144,7 +167,7 @@ impl SwitchingController {
             return Ok(());
         }
         check_candidate(&candidate, &self.model)?;
-        self.active = config::build(candidate.strategy, &candidate, &self.model)?;
+        self.active = candidate.build(candidate.strategy, &self.model)?;
         self.config = candidate;
         self.transfer_armed = true;
         Ok(())
