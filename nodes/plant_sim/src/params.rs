@@ -149,6 +149,10 @@ impl Validate for InitialState {
     }
 }
 
+/// Largest accepted input delay, s: far beyond what any balancing loop here survives (their
+/// delay margins are tens of milliseconds), and it bounds the queue of pending commands.
+pub const MAX_INPUT_DELAY_S: f64 = 1.0;
+
 /// Largest accepted integration step: beyond it RK4 stops resolving the fastest pole (~14 rad/s
 /// for Table 1, ~100 rad/s under the stiffer closed loops) to the accuracy the tests rely on.
 pub const MAX_INTEGRATION_STEP_S: f64 = 0.01;
@@ -166,6 +170,12 @@ pub struct PlantConfig {
     pub voltage_limit_v: f64,
     /// Viscous wheel-ground/bearing friction `b`: a force `−b·ẋ` on the axle's translation, N·s/m.
     pub viscous_friction_n_s_per_m: f64,
+    /// Pure delay between a voltage command and the motor, s (transport, driver and computing
+    /// latency): the voltage asked for at `t` reaches the motor at `t + input_delay_s`, 0 V
+    /// before the first command arrives. 0 (the default) = none. A delay of whole control
+    /// periods is the usual reading ("N periods of control delay"); any value in
+    /// `[0, MAX_INPUT_DELAY_S]` works. Pushes and torques are not delayed.
+    pub input_delay_s: f64,
     pub initial_state: InitialState,
     pub robot: RobotParams,
 }
@@ -178,6 +188,7 @@ impl Default for PlantConfig {
             voltage_saturation: false,
             voltage_limit_v: 12.0,
             viscous_friction_n_s_per_m: 0.0,
+            input_delay_s: 0.0,
             initial_state: InitialState::default(),
             robot: RobotParams::table1(),
         }
@@ -227,6 +238,7 @@ impl Validate for PlantConfig {
             "viscous_friction_n_s_per_m",
             self.viscous_friction_n_s_per_m,
         )?;
+        params::require_in_range("input_delay_s", self.input_delay_s, 0.0, MAX_INPUT_DELAY_S)?;
         self.initial_state
             .validate()
             .map_err(|e| e.within("initial_state"))?;
