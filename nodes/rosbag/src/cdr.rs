@@ -6,6 +6,12 @@
 //! types) relative to the end of the header. Strings are a `u32` length counting the NUL, the
 //! bytes and the NUL; sequences a `u32` count then the elements; fixed arrays just the elements.
 //! A type without fields carries one `uint8` placeholder, as rosidl generates.
+//!
+//! Messages come from outside: every count of elements (a sequence's, a string's, a fixed
+//! array's from the schema) is checked against the bytes left, at the fewest bytes an element
+//! can take ([`Schema::min_wire_size`], at least 1), before anything is allocated or looped
+//! over. So [`decode`] allocates in proportion to the message (a [`Value`] per element read)
+//! and [`FieldExtractor::extract`] allocates nothing, whatever the message's counts claim.
 
 use crate::msgdef::{Arity, BaseType, Field, Primitive, Schema};
 use std::fmt;
@@ -38,7 +44,8 @@ impl fmt::Display for CdrError {
                 kind[0], kind[1]
             ),
             Self::BadString { offset } => write!(f, "malformed string at offset {offset}"),
-            Self::BadPath(message) => f.write_str(message),
+            // names from the schema, which comes from the bag
+            Self::BadPath(message) => f.write_str(&message.replace(['\n', '\r'], " ")),
         }
     }
 }
@@ -182,14 +189,22 @@ impl<'a> Cursor<'a> {
     fn count(&mut self, min_element_size: usize) -> Result<usize, CdrError> {
         let offset = self.pos;
         let count = self.u32()? as usize;
-        let left = self.data.len() - self.pos;
-        if count.saturating_mul(min_element_size.max(1)) > left {
-            return Err(CdrError::Truncated {
-                offset,
-                needed: count * min_element_size.max(1),
-            });
-        }
+        self.check_fits(offset, count, min_element_size)?;
         Ok(count)
+    }
+
+    /// `count` elements of at least `min_element_size` bytes each must fit in what is left.
+    fn check_fits(
+        &self,
+        offset: usize,
+        count: usize,
+        min_element_size: usize,
+    ) -> Result<(), CdrError> {
+        let needed = count.saturating_mul(min_element_size.max(1));
+        if needed > self.data.len().saturating_sub(self.pos) {
+            return Err(CdrError::Truncated { offset, needed });
+        }
+        Ok(())
     }
 
     fn primitive(&mut self, primitive: Primitive) -> Result<Value, CdrError> {
@@ -251,10 +266,11 @@ impl<'a> Cursor<'a> {
         match primitive.size() {
             Some(size) if count > 0 => {
                 self.align(size);
-                self.take(size * count).map(|_| ())
+                self.take(size.saturating_mul(count)).map(|_| ())
             }
             Some(_) => Ok(()),
             None => {
+                self.check_fits(self.pos, count, 4)?;
                 for _ in 0..count {
                     let len = self.count(if primitive == Primitive::WString {
                         2
@@ -274,19 +290,17 @@ impl<'a> Cursor<'a> {
     }
 }
 
-fn element_count(cursor: &mut Cursor, field: &Field, min_size: usize) -> Result<usize, CdrError> {
+/// How many elements `field` has here, checked against the bytes left (a fixed array's count
+/// comes from the schema, which comes from the bag: it is checked like a sequence's).
+fn element_count(cursor: &mut Cursor, schema: &Schema, field: &Field) -> Result<usize, CdrError> {
+    let min_size = schema.min_element_size(&field.base);
     match field.arity {
         Arity::Single => Ok(1),
-        Arity::Fixed(n) => Ok(n),
+        Arity::Fixed(n) => {
+            cursor.check_fits(cursor.pos, n, min_size)?;
+            Ok(n)
+        }
         Arity::Bounded(_) | Arity::Unbounded => cursor.count(min_size),
-    }
-}
-
-/// The fewest bytes one element can take: bounds a sequence count before looping over it.
-fn min_size(_schema: &Schema, base: &BaseType) -> usize {
-    match base {
-        BaseType::Primitive(p) => p.size().unwrap_or(4),
-        BaseType::Nested(_) => 1,
     }
 }
 
@@ -311,7 +325,7 @@ fn decode_struct(schema: &Schema, index: usize, cursor: &mut Cursor) -> Result<V
         let value = match field.arity {
             Arity::Single => one(cursor)?,
             _ => {
-                let count = element_count(cursor, field, min_size(schema, &field.base))?;
+                let count = element_count(cursor, schema, field)?;
                 let mut items = Vec::with_capacity(count);
                 for _ in 0..count {
                     items.push(one(cursor)?);
@@ -336,7 +350,7 @@ fn skip_struct(schema: &Schema, index: usize, cursor: &mut Cursor) -> Result<(),
 }
 
 fn skip_field(schema: &Schema, field: &Field, cursor: &mut Cursor) -> Result<(), CdrError> {
-    let count = element_count(cursor, field, min_size(schema, &field.base))?;
+    let count = element_count(cursor, schema, field)?;
     match field.base {
         BaseType::Primitive(p) => cursor.skip_primitive(p, count),
         BaseType::Nested(nested) => {
@@ -450,7 +464,7 @@ impl FieldExtractor {
             }
             let field = &fields[step.field];
             if let Some(element) = step.element {
-                let count = element_count(&mut cursor, field, min_size(schema, &field.base))?;
+                let count = element_count(&mut cursor, schema, field)?;
                 if element >= count {
                     return Err(CdrError::BadPath(format!(
                         "`{}` has {count} elements, not {}",

@@ -16,6 +16,7 @@ pub mod metadata;
 pub mod msgdef;
 pub mod qos;
 pub mod reader;
+mod records;
 pub mod recover;
 pub mod typehash;
 pub mod writer;

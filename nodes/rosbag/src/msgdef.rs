@@ -5,6 +5,11 @@
 //! (`pkg/msg/Type` and the older `pkg/Type`); both are normalised to `pkg/msg/Type`. Constants
 //! are parsed and kept apart from fields (they are not on the wire); default values are kept as
 //! text.
+//!
+//! Schemas come from bag files, i.e. from outside: a type may nest at most [`MAX_DEPTH`] levels
+//! deep (ROS 2's own messages nest a handful), a fixed array needs at least one element, and a
+//! schema text may hold at most [`MAX_SCHEMA_LEN`] bytes, so parsing, hashing and decoding with
+//! a hostile schema take bounded time and stack.
 
 use std::collections::HashMap;
 use std::fmt;
@@ -117,12 +122,20 @@ pub struct MessageType {
     pub constants: Vec<Constant>,
 }
 
+/// Deepest nesting of message types accepted (a field of a type is one level down).
+pub const MAX_DEPTH: usize = 64;
+
+/// Longest schema text accepted, bytes (rosbag2's largest, with every dependency, are a few KB).
+pub const MAX_SCHEMA_LEN: usize = 1 << 20;
+
 /// A root type with every type it depends on, resolved.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Schema {
     pub types: Vec<MessageType>,
     /// Index of the root type in `types`.
     pub root: usize,
+    /// The fewest CDR bytes a value of each type takes (alignment aside), by index.
+    min_sizes: Vec<usize>,
 }
 
 /// Why a schema text could not be parsed.
@@ -131,7 +144,8 @@ pub struct SchemaError(pub String);
 
 impl fmt::Display for SchemaError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        // the message quotes the schema's text, which may hold line breaks of any kind
+        f.write_str(&self.0.replace(['\n', '\r'], " "))
     }
 }
 
@@ -173,6 +187,12 @@ struct RawType {
 impl Schema {
     /// Parses `text` as the `ros2msg` schema of type `root_name`.
     pub fn parse(root_name: &str, text: &str) -> Result<Schema, SchemaError> {
+        if text.len() > MAX_SCHEMA_LEN {
+            return Err(SchemaError(format!(
+                "schema text of {} bytes; at most {MAX_SCHEMA_LEN} are read",
+                text.len()
+            )));
+        }
         let mut raw_types = Vec::new();
         let mut current_name = normalize_type_name(root_name);
         let mut current_lines: Vec<&str> = Vec::new();
@@ -218,6 +238,21 @@ impl Schema {
 
     pub fn root_type(&self) -> &MessageType {
         &self.types[self.root]
+    }
+
+    /// The fewest CDR bytes a value of type `index` takes (alignment padding aside): at least
+    /// 1 for every type, so a count of elements can be checked against the bytes left before
+    /// anything is allocated.
+    pub fn min_wire_size(&self, index: usize) -> usize {
+        self.min_sizes[index]
+    }
+
+    /// The fewest CDR bytes one element of `base` takes (at least 1).
+    pub fn min_element_size(&self, base: &BaseType) -> usize {
+        match base {
+            BaseType::Primitive(p) => p.size().unwrap_or(4),
+            BaseType::Nested(nested) => self.min_sizes[*nested],
+        }
     }
 
     /// Index of a type by (normalised) name.
@@ -350,7 +385,9 @@ fn parse_arity(token: &str) -> Option<(&str, Arity)> {
     } else if let Some(bound) = inside.strip_prefix("<=") {
         Arity::Bounded(bound.trim().parse().ok()?)
     } else {
-        Arity::Fixed(inside.trim().parse().ok()?)
+        // `T[0]` holds nothing: rosidl refuses it, and a type that takes no bytes would let a
+        // count of elements escape the check against the bytes left
+        Arity::Fixed(inside.trim().parse().ok().filter(|&n: &usize| n > 0)?)
     };
     Some((&token[..open], arity))
 }
@@ -361,6 +398,15 @@ fn resolve(raw_types: Vec<RawType>) -> Result<Schema, SchemaError> {
         .enumerate()
         .map(|(i, t)| (t.name.clone(), i))
         .collect();
+    // short name → the one type of that name, or `None` when several share it (a map, so that
+    // a schema of thousands of types does not take quadratic time)
+    let mut index_by_short_name: HashMap<&str, Option<usize>> = HashMap::new();
+    for (i, t) in raw_types.iter().enumerate() {
+        index_by_short_name
+            .entry(short_name_of(&t.name))
+            .and_modify(|only| *only = None)
+            .or_insert(Some(i));
+    }
     let lookup = |owner: &str, reference: &str| -> Option<usize> {
         if reference.contains('/') {
             return index_by_name.get(&normalize_type_name(reference)).copied();
@@ -376,14 +422,7 @@ fn resolve(raw_types: Vec<RawType>) -> Result<Schema, SchemaError> {
         {
             return Some(i);
         }
-        let mut candidates = raw_types
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| short_name_of(&t.name) == reference);
-        match (candidates.next(), candidates.next()) {
-            (Some((i, _)), None) => Some(i),
-            _ => None,
-        }
+        index_by_short_name.get(reference).copied().flatten()
     };
     let mut types = Vec::with_capacity(raw_types.len());
     for raw in &raw_types {
@@ -415,37 +454,81 @@ fn resolve(raw_types: Vec<RawType>) -> Result<Schema, SchemaError> {
             constants: raw.constants.clone(),
         });
     }
-    check_acyclic(&types)?;
-    Ok(Schema { types, root: 0 })
+    let min_sizes = check_nesting(&types)?;
+    Ok(Schema {
+        types,
+        root: 0,
+        min_sizes,
+    })
 }
 
-/// A type that contains itself would make decoding recurse forever.
-fn check_acyclic(types: &[MessageType]) -> Result<(), SchemaError> {
-    fn visit(types: &[MessageType], index: usize, state: &mut [u8]) -> Result<(), SchemaError> {
-        match state[index] {
-            1 => {
+/// A type that contains itself would make decoding recurse forever, and one nested deeper than
+/// [`MAX_DEPTH`] would take as much stack: both are refused. Returns each type's minimum wire
+/// size. Every type's height (the longest chain of nested types below it, itself included) is
+/// checked, so no path through the schema is longer than [`MAX_DEPTH`], and this walk's own
+/// recursion stops there too.
+fn check_nesting(types: &[MessageType]) -> Result<Vec<usize>, SchemaError> {
+    #[derive(Clone, Copy)]
+    enum Mark {
+        Unseen,
+        OnPath,
+        /// (minimum wire size, height)
+        Done(usize, usize),
+    }
+    fn visit(
+        types: &[MessageType],
+        index: usize,
+        depth: usize,
+        marks: &mut [Mark],
+    ) -> Result<(usize, usize), SchemaError> {
+        match marks[index] {
+            Mark::OnPath => {
                 return Err(SchemaError(format!(
                     "{} contains itself",
                     types[index].name
                 )));
             }
-            2 => return Ok(()),
-            _ => {}
+            Mark::Done(size, height) => return Ok((size, height)),
+            Mark::Unseen => {}
         }
-        state[index] = 1;
+        let too_deep = || {
+            SchemaError(format!(
+                "{} nests types more than {MAX_DEPTH} levels deep",
+                types[index].name
+            ))
+        };
+        if depth >= MAX_DEPTH {
+            return Err(too_deep());
+        }
+        marks[index] = Mark::OnPath;
+        // a type without fields carries one placeholder byte
+        let mut size = usize::from(types[index].fields.is_empty());
+        let mut height = 1;
         for field in &types[index].fields {
-            if let BaseType::Nested(nested) = field.base {
-                visit(types, nested, state)?;
-            }
+            let element = match field.base {
+                BaseType::Primitive(p) => p.size().unwrap_or(4),
+                BaseType::Nested(nested) => {
+                    let (nested_size, nested_height) = visit(types, nested, depth + 1, marks)?;
+                    height = height.max(nested_height + 1);
+                    nested_size
+                }
+            };
+            size = size.saturating_add(match field.arity {
+                Arity::Single => element,
+                Arity::Fixed(n) => element.saturating_mul(n),
+                Arity::Bounded(_) | Arity::Unbounded => 4,
+            });
         }
-        state[index] = 2;
-        Ok(())
+        if height > MAX_DEPTH {
+            return Err(too_deep());
+        }
+        marks[index] = Mark::Done(size, height);
+        Ok((size, height))
     }
-    let mut state = vec![0u8; types.len()];
-    for index in 0..types.len() {
-        visit(types, index, &mut state)?;
-    }
-    Ok(())
+    let mut marks = vec![Mark::Unseen; types.len()];
+    (0..types.len())
+        .map(|index| visit(types, index, 0, &mut marks).map(|(size, _)| size))
+        .collect()
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 //! the order of the split files.
 
 use crate::error::{BagError, Problem, io_error};
+use crate::records;
 use mcap::records::Record;
 use memmap2::Mmap;
 use std::collections::{BTreeMap, HashMap};
@@ -19,6 +20,21 @@ use std::path::{Path, PathBuf};
 /// Channel-metadata keys rosbag2 writes.
 pub const QOS_KEY: &str = "offered_qos_profiles";
 pub const TYPE_HASH_KEY: &str = "topic_type_hash";
+
+/// The most a reader holds for one record (and as compressed input for it) when the file is
+/// smaller than this: a record inside a compressed chunk may inflate beyond the file's size,
+/// bytes. A hostile small file (a record or chunk claiming gigabytes) costs at most this.
+pub const MIN_RECORD_LIMIT: usize = 64 << 20;
+/// The most a reader ever holds for one record, whatever the file's size, bytes.
+pub const MAX_RECORD_LIMIT: usize = 1 << 30;
+
+/// The record-length limit for a file of `file_len` bytes: the file's size, within
+/// [`MIN_RECORD_LIMIT`, `MAX_RECORD_LIMIT`].
+pub fn record_limit(file_len: u64) -> usize {
+    usize::try_from(file_len)
+        .unwrap_or(usize::MAX)
+        .clamp(MIN_RECORD_LIMIT, MAX_RECORD_LIMIT)
+}
 
 /// One topic of a bag (the same name and type across split files is one topic).
 #[derive(Clone, Debug, PartialEq)]
@@ -188,13 +204,14 @@ pub(crate) fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
 }
 
 /// Why a parse error in the middle of a file happened: a cut file reports an EOF.
-pub(crate) fn mcap_problem(error: &mcap::McapError) -> Problem {
+pub(crate) fn mcap_problem(error: &records::ReadError) -> Problem {
     let text = error.to_string();
-    match error {
-        mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => Problem::Truncated(
-            format!("{text}; `balancebot bag recover` saves its complete chunks"),
-        ),
-        _ => Problem::Corrupt(text),
+    if error.is_cut() {
+        Problem::Truncated(format!(
+            "{text}; `balancebot bag recover` saves its complete chunks"
+        ))
+    } else {
+        Problem::Corrupt(text)
     }
 }
 
@@ -300,29 +317,19 @@ fn note_time(contents: &mut BagContents, start: u64, end: u64) {
 
 /// Fills `contents` from the file's summary; `false` when it has none with statistics.
 fn summarise_file(file: &MappedFile, contents: &mut BagContents) -> Result<bool, BagError> {
-    let summary = match mcap::Summary::read(&file.map) {
-        Ok(Some(summary)) => summary,
-        Ok(None) => return Ok(false),
-        Err(error) => return Err(BagError::new(&file.path, mcap_problem(&error))),
+    let fail = |error: records::ReadError| BagError::new(&file.path, mcap_problem(&error));
+    let Some(summary) = records::read_summary(&file.map).map_err(fail)? else {
+        return Ok(false);
     };
     let Some(stats) = &summary.stats else {
         return Ok(false);
     };
-    let mut channel_ids: Vec<&u16> = summary.channels.keys().collect();
-    channel_ids.sort();
-    for id in channel_ids {
-        let channel = &summary.channels[id];
-        let schema = channel.schema.as_ref().map(|s| {
-            (
-                s.name.clone(),
-                s.encoding.clone(),
-                String::from_utf8_lossy(&s.data).into_owned(),
-            )
-        });
+    for (id, channel) in &summary.channels {
+        let schema = summary.schemas.get(&channel.schema_id);
         let index = topic_index(
             contents,
             &channel.topic,
-            schema.as_ref(),
+            schema,
             &channel.message_encoding,
             &channel.metadata,
         );
@@ -334,45 +341,95 @@ fn summarise_file(file: &MappedFile, contents: &mut BagContents) -> Result<bool,
         note_time(contents, stats.message_start_time, stats.message_end_time);
     }
     for index in &summary.metadata_indexes {
-        match mcap::read::metadata(&file.map, index) {
-            Ok(record) => contents.metadata.push(MetadataRecord {
-                name: record.name,
-                entries: record.metadata,
-            }),
-            Err(error) => return Err(BagError::new(&file.path, mcap_problem(&error))),
-        }
+        let record = records::indexed_metadata(&file.map, index).map_err(fail)?;
+        contents.metadata.push(MetadataRecord {
+            name: record.name,
+            entries: record.metadata,
+        });
     }
     Ok(true)
 }
 
-/// Reads one file's data section record by record, chunks decompressed one at a time into the
-/// reader's own buffer (memory: about one chunk, whatever the file's size).
-fn scan_file<F>(path: &Path, contents: &mut BagContents, on_message: &mut F) -> Result<(), BagError>
+/// Why a pass over a file's records ended early.
+pub(crate) enum StreamError {
+    /// The file could not be read, or the caller's callback failed.
+    Bag(BagError),
+    /// A record is cut, malformed or larger than [`record_limit`] allows.
+    Record(records::ReadError),
+}
+
+/// Streams the records of one file's data section that a reader uses (schemas, channels,
+/// messages, metadata, attachments, the data end; index and summary records are skipped
+/// unparsed): memory stays at about one chunk (at most [`record_limit`] of the file's size,
+/// compressed and inflated), whatever the file's size or what its length fields claim. Reading
+/// stops at the end of the data section, when `on_record` returns `Ok(false)`, or, with
+/// `to_end_of_file` (a killed recording, read up to its cut), at the end of the file.
+///
+/// Chunks are inflated and walked here rather than by mcap's reader, whose walk over an
+/// uncompressed chunk trusts the inner records' lengths (an overflow, found by fuzzing).
+pub(crate) fn stream_records<F>(
+    path: &Path,
+    to_end_of_file: bool,
+    mut on_record: F,
+) -> Result<(), StreamError>
 where
-    F: FnMut(&Topic, MessageView<'_>) -> Result<(), String>,
+    F: FnMut(Record<'_>) -> Result<bool, BagError>,
 {
-    let mut input = File::open(path).map_err(|e| io_error(path, e))?;
-    let length = input.metadata().map_err(|e| io_error(path, e))?.len();
-    let fail = |e: mcap::McapError| BagError::new(path, mcap_problem(&e));
+    let mut input = File::open(path).map_err(|e| StreamError::Bag(io_error(path, e)))?;
+    let length = input
+        .metadata()
+        .map_err(|e| StreamError::Bag(io_error(path, e)))?
+        .len();
+    let limit = record_limit(length);
     let mut reader = mcap::sans_io::LinearReader::new_with_options(
         mcap::sans_io::LinearReaderOptions::default()
-            // a damaged length field cannot make the reader allocate more than the file holds
-            .with_record_length_limit(usize::try_from(length).unwrap_or(usize::MAX))
-            .with_validate_chunk_crcs(false),
+            // a damaged length field cannot make the reader allocate more than this
+            .with_record_length_limit(limit)
+            .with_emit_chunks(true)
+            .with_validate_chunk_crcs(false)
+            .with_skip_end_magic(to_end_of_file),
     );
-    let mut state = FileState::default();
+    let mut inflated = Vec::new();
     while let Some(event) = reader.next_event() {
-        let (opcode, data) = match event.map_err(fail)? {
+        let (opcode, data) = match event.map_err(|e| StreamError::Record(e.into()))? {
             mcap::sans_io::LinearReadEvent::ReadRequest(need) => {
                 let read = input
                     .read(reader.insert(need))
-                    .map_err(|e| io_error(path, e))?;
+                    .map_err(|e| StreamError::Bag(io_error(path, e)))?;
                 reader.notify_read(read);
                 continue;
             }
             mcap::sans_io::LinearReadEvent::Record { opcode, data } => (opcode, data),
         };
-        let record = mcap::parse_record(opcode, data).map_err(fail)?;
+        let mut hand_over = |opcode: u8, body: &[u8]| -> Result<bool, StreamError> {
+            match records::parse_wanted(opcode, body).map_err(StreamError::Record)? {
+                Some(record) => on_record(record).map_err(StreamError::Bag),
+                None => Ok(true),
+            }
+        };
+        let go_on = if opcode == mcap::records::op::CHUNK {
+            let content =
+                records::chunk_records(data, limit, &mut inflated).map_err(StreamError::Record)?;
+            records::walk_records(content, &mut hand_over, || {
+                StreamError::Record(mcap::McapError::UnexpectedEoc.into())
+            })?
+        } else {
+            hand_over(opcode, data)?
+        };
+        if !go_on {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Reads one file's data section record by record (see [`stream_records`]).
+fn scan_file<F>(path: &Path, contents: &mut BagContents, on_message: &mut F) -> Result<(), BagError>
+where
+    F: FnMut(&Topic, MessageView<'_>) -> Result<(), String>,
+{
+    let mut state = FileState::default();
+    let outcome = stream_records(path, false, |record| {
         match record {
             Record::Schema { header, data } => {
                 state.schemas.insert(
@@ -384,10 +441,7 @@ where
                     ),
                 );
             }
-            Record::Channel(channel) => {
-                if state.channels.contains_key(&channel.id) {
-                    continue;
-                }
+            Record::Channel(channel) if !state.channels.contains_key(&channel.id) => {
                 let schema = state.schemas.get(&channel.schema_id);
                 let index = topic_index(
                     contents,
@@ -430,9 +484,14 @@ where
                 entries: record.metadata,
             }),
             // The summary repeats schemas and channels; the data section has said it all.
-            Record::DataEnd(_) => break,
+            Record::DataEnd(_) => return Ok(false),
             _ => {}
         }
+        Ok(true)
+    });
+    match outcome {
+        Ok(()) => Ok(()),
+        Err(StreamError::Bag(error)) => Err(error),
+        Err(StreamError::Record(error)) => Err(BagError::new(path, mcap_problem(&error))),
     }
-    Ok(())
 }

@@ -3,11 +3,14 @@
 //!
 //! The input is never modified. A file is read record by record without requiring the end
 //! magic; reading stops at the first record that is cut or unreadable, which for a killed
-//! writer is the chunk it had not finished.
+//! writer is the chunk it had not finished. Memory is about one record, as for the reader
+//! ([`crate::reader::record_limit`]), whatever the file's length fields claim.
 
 use crate::error::{BagError, Problem, io_error};
 use crate::msgdef::Schema;
-use crate::reader::{QOS_KEY, TYPE_HASH_KEY, bag_files, map_file, split_key};
+use crate::reader::{
+    QOS_KEY, StreamError, TYPE_HASH_KEY, bag_files, map_file, split_key, stream_records,
+};
 use crate::typehash;
 use crate::writer::{BagWriter, TopicId, TopicSpec, WriterOptions};
 use mcap::records::Record;
@@ -62,24 +65,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, BagError> {
     let mut report_files = Vec::new();
     let mut topic_ids: HashMap<(String, String), TopicId> = HashMap::new();
     for path in &files {
-        let file = map_file(path, false)?;
+        map_file(path, false)?;
         let mut schemas: HashMap<u16, (String, String, String)> = HashMap::new();
         let mut channels: HashMap<u16, TopicId> = HashMap::new();
         let mut messages = 0u64;
-        let mut stopped_by = None;
-        let records = mcap::read::ChunkFlattener::new_with_options(
-            &file.map,
-            mcap::read::Options::IgnoreEndMagic.into(),
-        )
-        .map_err(|e| BagError::new(path, Problem::Corrupt(e.to_string())))?;
-        for record in records {
-            let record = match record {
-                Ok(record) => record,
-                Err(error) => {
-                    stopped_by = Some(error.to_string());
-                    break;
-                }
-            };
+        let outcome = stream_records(path, true, |record| {
             match record {
                 Record::Schema { header, data } => {
                     schemas.insert(
@@ -139,10 +129,16 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, BagError> {
                 Record::Attachment { header, data, .. } => {
                     writer.attach(&header.name, &header.media_type, header.log_time, &data)?;
                 }
-                Record::DataEnd(_) => break,
+                Record::DataEnd(_) => return Ok(false),
                 _ => {}
             }
-        }
+            Ok(true)
+        });
+        let stopped_by = match outcome {
+            Ok(()) => None,
+            Err(StreamError::Record(error)) => Some(error.to_string().replace(['\n', '\r'], " ")),
+            Err(StreamError::Bag(error)) => return Err(error),
+        };
         report_files.push(RecoveredFile {
             path: path.clone(),
             messages,
