@@ -132,7 +132,16 @@ impl ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        // One line whatever a file's keys hold: control characters (a key may be `"a\nb"`)
+        // are shown escaped.
+        for c in self.0.chars() {
+            if c.is_control() {
+                write!(f, "{}", c.escape_default())?;
+            } else {
+                write!(f, "{c}")?;
+            }
+        }
+        Ok(())
     }
 }
 
@@ -155,6 +164,67 @@ pub struct ParameterSet {
 
 const WILDCARD: &str = "/**";
 
+/// Deepest nesting accepted in a parameter file's YAML, and most parts in a dotted key
+/// (`a.b.c` has 3). ROS 2 parameter files nest a handful of levels; the bound keeps a hostile
+/// file from costing quadratic parse time (YAML nested 100 000 brackets deep took minutes) or
+/// the stack (a key of 100 000 parts was one recursion per part).
+pub const MAX_DEPTH: usize = 64;
+
+/// The deepest nesting of YAML flow collections (`[`, `{`) in `text`, quoted scalars and
+/// comments skipped, with the line where it first exceeds `limit`.
+fn flow_depth_beyond(text: &str, limit: usize) -> Option<usize> {
+    let mut depth = 0usize;
+    for (number, line) in text.lines().enumerate() {
+        let mut chars = line.chars().peekable();
+        let mut previous = ' ';
+        while let Some(c) = chars.next() {
+            match c {
+                '#' if previous.is_whitespace() => break,
+                '"' => {
+                    while let Some(q) = chars.next() {
+                        match q {
+                            '\\' => {
+                                chars.next();
+                            }
+                            '"' => break,
+                            _ => {}
+                        }
+                    }
+                }
+                '\'' if !previous.is_alphanumeric() => {
+                    for q in chars.by_ref() {
+                        if q == '\'' {
+                            break;
+                        }
+                    }
+                }
+                '[' | '{' => {
+                    depth += 1;
+                    if depth > limit {
+                        return Some(number + 1);
+                    }
+                }
+                ']' | '}' => depth = depth.saturating_sub(1),
+                _ => {}
+            }
+            previous = c;
+        }
+    }
+    None
+}
+
+/// A key of more than [`MAX_DEPTH`] dotted parts, shortened for a message.
+fn too_deep(key: &str) -> Option<(String, String)> {
+    let parts = key.split('.').count();
+    (parts > MAX_DEPTH).then(|| {
+        let shown: String = key.chars().take(48).collect();
+        (
+            format!("{shown}…"),
+            format!("nests {parts} levels deep; at most {MAX_DEPTH} are allowed"),
+        )
+    })
+}
+
 impl ParameterSet {
     pub fn new() -> Self {
         Self::default()
@@ -171,6 +241,11 @@ impl ParameterSet {
     /// Loads parameter-file text; `origin` names it in error messages.
     pub fn load_str(&mut self, text: &str, origin: &str) -> Result<(), ConfigError> {
         let fail = |problem: String| ConfigError(format!("{origin}: {problem}"));
+        if let Some(line) = flow_depth_beyond(text, MAX_DEPTH) {
+            return Err(fail(format!(
+                "not valid YAML: nests deeper than {MAX_DEPTH} levels at line {line}"
+            )));
+        }
         let root: Value =
             serde_yaml_ng::from_str(text).map_err(|e| fail(format!("not valid YAML: {e}")))?;
         let Value::Mapping(nodes) = root else {
@@ -195,12 +270,19 @@ impl ParameterSet {
             flatten("", params, &mut flat).map_err(|(key, problem)| {
                 fail(format!("parameter '{}': {problem}", qualified(&node, &key)))
             })?;
+            if let Some((value, group)) = value_and_group(&flat) {
+                return Err(fail(format!(
+                    "parameter '{}': is set both as a value and as a group (`{group}`)",
+                    qualified(&node, value)
+                )));
+            }
             parsed.push((selector(&node), flat));
         }
         for (node, flat) in parsed {
             let section = self.sections.entry(node).or_default();
             for (key, value) in flat {
-                section.insert(
+                put(
+                    section,
                     key,
                     Entry {
                         value,
@@ -216,6 +298,24 @@ impl ParameterSet {
     /// A command-line override `key:=value` for `node` (value in YAML syntax, as `ros2 run -p`).
     pub fn set_override(&mut self, node: &str, key: &str, value: &str) -> Result<(), ConfigError> {
         let origin = "command line";
+        if key.split('.').any(str::is_empty) {
+            return Err(ConfigError(format!(
+                "{origin}: parameter '{}': has an empty name part (ROS 2 parameter names have none)",
+                qualified(node, key)
+            )));
+        }
+        if let Some(problem) = too_deep(key).map(|(_, problem)| problem).or_else(|| {
+            flow_depth_beyond(value, MAX_DEPTH)
+                .map(|_| format!("not a value: nests deeper than {MAX_DEPTH} levels"))
+        }) {
+            return Err(ConfigError(format!(
+                "{origin}: parameter '{}': {problem}",
+                qualified(
+                    node,
+                    &too_deep(key).map_or_else(|| key.to_string(), |(k, _)| k)
+                )
+            )));
+        }
         let parsed: Value = serde_yaml_ng::from_str(value).map_err(|e| {
             ConfigError(format!(
                 "{origin}: parameter '{}': not a value: {e}",
@@ -231,7 +331,8 @@ impl ParameterSet {
         })?;
         let section = self.sections.entry(selector(node)).or_default();
         for (key, value) in flat {
-            section.insert(
+            put(
+                section,
                 key,
                 Entry {
                     value,
@@ -352,7 +453,7 @@ impl ParameterSet {
                 for (k, v) in section {
                     // a key set for this node wins over the wildcard, even from an earlier file:
                     // rclcpp applies `/**` first and the node's own section after it.
-                    merged.insert(k.clone(), v.clone());
+                    put(&mut merged, k.clone(), v.clone());
                 }
             }
         }
@@ -389,6 +490,39 @@ impl ParameterSet {
             qualified(node, key)
         ))
     }
+}
+
+/// Sets `key` in `section`, replacing what a group and a value of the same name held: a later
+/// `a: 1` replaces an earlier `a.b: 2` (and the other way round), as nested YAML would, so that
+/// a section never holds both (its parameter-file dump could not).
+fn put(section: &mut BTreeMap<String, Entry>, key: String, entry: Entry) {
+    let mut end = 0;
+    while let Some(dot) = key[end..].find('.') {
+        section.remove(&key[..end + dot]);
+        end += dot + 1;
+    }
+    let group = format!("{key}.");
+    let below: Vec<String> = section
+        .range(group.clone()..)
+        .take_while(|(k, _)| k.starts_with(&group))
+        .map(|(k, _)| k.clone())
+        .collect();
+    for k in below {
+        section.remove(&k);
+    }
+    section.insert(key, entry);
+}
+
+/// A key of one file that is both a value and a group (`a: 1` beside `a.b: 2`), with a key of
+/// that group.
+fn value_and_group(flat: &[(String, Value)]) -> Option<(&str, &str)> {
+    let keys: std::collections::HashSet<&str> = flat.iter().map(|(k, _)| k.as_str()).collect();
+    flat.iter().find_map(|(key, _)| {
+        key.match_indices('.')
+            .map(|(dot, _)| &key[..dot])
+            .find(|group| keys.contains(group))
+            .map(|value| (value, key.as_str()))
+    })
 }
 
 fn selector(node: &str) -> String {
@@ -445,10 +579,17 @@ fn flatten(
             for (k, v) in m {
                 let k = scalar_key(&k)
                     .ok_or_else(|| (prefix.to_string(), "keys must be strings".to_string()))?;
+                if k.split('.').any(str::is_empty) {
+                    return Err((
+                        join(prefix, &k),
+                        "has an empty name part (ROS 2 parameter names have none)".into(),
+                    ));
+                }
                 flatten(&join(prefix, &k), v, out)?;
             }
             Ok(())
         }
+        _ if too_deep(prefix).is_some() => Err(too_deep(prefix).unwrap_or_default()),
         Value::Sequence(items) => {
             for item in &items {
                 check_leaf(prefix, item)?;
