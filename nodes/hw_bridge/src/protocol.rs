@@ -364,7 +364,9 @@ impl Message {
                     return Err(invalid("reserved flags set"));
                 }
                 let (left, right) = (r.i16(), r.i16());
-                if mode == DriveMode::Duty && (left.abs() > MAX_DUTY || right.abs() > MAX_DUTY) {
+                // a range, not `abs()`: −32768 has no i16 magnitude (found by fuzzing)
+                let duty = -MAX_DUTY..=MAX_DUTY;
+                if mode == DriveMode::Duty && !(duty.contains(&left) && duty.contains(&right)) {
                     return Err(invalid("duty beyond ±10000"));
                 }
                 Message::MotorCommand(MotorCommand { mode, left, right })
