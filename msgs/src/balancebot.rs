@@ -70,6 +70,9 @@ pub struct ControllerStatus {
     pub compute_time: f64,
     pub rejected_inputs: u32,
     pub last_rejection: String,
+    /// The controller's own diagnostics, names and values in parallel (e.g. `mpc_fallbacks`).
+    pub diagnostic_names: Vec<String>,
+    pub diagnostic_values: Vec<f64>,
 }
 ros_message!(ControllerStatus, "balancebot_msgs", "ControllerStatus");
 

@@ -36,6 +36,7 @@ pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
 pub mod std_srvs;
+pub mod topics;
 
 pub use balancebot::{
     AppliedDisturbance, BridgeStatus, ControllerStatus, SetStrategy, SetStrategyRequest,

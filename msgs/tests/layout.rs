@@ -138,6 +138,8 @@ fn every_type_round_trips() {
         compute_time: 2e-6,
         rejected_inputs: 3,
         last_rejection: "non-finite tilt".into(),
+        diagnostic_names: vec!["mpc_solves".into(), "mpc_fallbacks".into()],
+        diagnostic_values: vec![12.0, 1.0],
     });
     round_trip(SetStrategyRequest {
         strategy: "lqr".into(),

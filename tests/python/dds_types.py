@@ -108,6 +108,8 @@ class ControllerStatus(IdlStruct, typename="balancebot_msgs::msg::dds_::Controll
     compute_time: float64 = 0.0
     rejected_inputs: uint32 = 0
     last_rejection: str = ""
+    diagnostic_names: sequence[str] = field(default_factory=list)
+    diagnostic_values: sequence[float64] = field(default_factory=list)
 
 
 @dataclass

@@ -230,6 +230,7 @@ def _custom_samples():
             header=header, strategy="flc", active=False, cutoff_reason="tilt beyond 0.6 rad", saturated=True,
             voltage=12.0, sliding_surface=0.125, fuzzy_activations=[0.0, 0.25, 0.75, 1.0], tilt_reference=-0.01,
             loop_period=0.001, compute_time=3.5e-6, rejected_inputs=4, last_rejection="non-finite tilt",
+            diagnostic_names=["mpc_solves", "mpc_fallbacks"], diagnostic_values=[12.0, 1.0],
         ),
         "clock": Clock(clock=Time(sec=12, nanosec=500)),
         "joint-state": JointState(

@@ -25,3 +25,7 @@ float64 compute_time
 uint32 rejected_inputs
 # why the last input was rejected (empty if none was)
 string last_rejection
+# what else the active controller reports, as parallel arrays of names and values (e.g. the
+# MPC's mpc_solves, mpc_fallbacks, mpc_last_solve_s); empty for the paper's four
+string[] diagnostic_names
+float64[] diagnostic_values

@@ -9,7 +9,9 @@
 use balancebot::runner;
 use balancebot::scenario;
 use balancebot::setup::{self, Choices};
-use controller::Strategy;
+use controller::Controller as _;
+use controller::supervisor::Supervisor;
+use controller::switching::SwitchingController;
 use plant_sim::params::PlantModel;
 use plant_sim::simulator::Simulator;
 use std::hint::black_box;
@@ -74,19 +76,20 @@ fn main() {
             1.0 / med.as_secs_f64()
         );
     };
-    for strategy in Strategy::PAPER {
+    for strategy in controller::registry::strategies() {
         // Built once and reset per run: a batch of runs designs the controller (LQR solve, FLC
-        // lookup surface) once, and the figure is about running the scenario.
-        let mut controller = setup
-            .controller
-            .build(strategy, &model)
-            .expect("controller");
+        // lookup surface, MPC condensing) once, and the figure is about running the scenario.
+        // Through the supervisor (safety gate, switching), as `balancebot sim` runs it.
+        let switching =
+            SwitchingController::for_strategy(setup.controller.clone(), strategy, model, 0.1)
+                .expect("controller");
+        let mut controller = Supervisor::new(switching);
         let timing = time_runs(runs, || {
             let mut simulator = Simulator::from_config(&setup.plant).expect("plant");
             controller.reset();
             let trajectory = runner::run_closed_loop(
                 &mut simulator,
-                controller.as_mut(),
+                &mut controller,
                 disturbance.as_ref(),
                 period_s,
                 duration_s,

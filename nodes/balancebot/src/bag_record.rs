@@ -7,6 +7,7 @@ use crate::scenario::Run;
 use crate::setup::Setup;
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::std_msgs::Header;
+use balancebot_msgs::topics::{self, QosClass};
 use balancebot_msgs::{AppliedDisturbance, RosMessage, StateEstimate, VoltageCommand, cdr};
 use disturbance::Injection;
 use rosbag::qos::Qos;
@@ -17,7 +18,7 @@ use std::path::Path;
 
 /// The frame plant_sim and the disturbance node stamp their messages in (the controller's
 /// commands carry none).
-const BODY_FRAME: &str = "base_link";
+const BODY_FRAME: &str = topics::STATE_FRAME;
 
 fn header(stamp_ns: i64, frame_id: &str) -> Result<Header, String> {
     let stamp = Time::from_nanos(stamp_ns)
@@ -117,10 +118,18 @@ pub fn provenance(setup: &Setup, run: &Run, scenario: &str) -> BTreeMap<String, 
 }
 
 /// The bag topic of `name` carrying `T`, with the complete schema the recorder stores for it.
+/// The bag topic of contract topic `name` with type `T`: the offered QoS the nodes' publishers
+/// have (what the recorder writes).
 fn topic_spec<T: RosMessage>(name: &str) -> Result<TopicSpec, String> {
     let schema = balancebot_msgs::ros2msg_schema(T::TYPE_NAME)
         .ok_or_else(|| format!("no ros2msg schema for {}", T::TYPE_NAME))?;
-    TopicSpec::new(name, T::TYPE_NAME, &schema, &[Qos::reliable()])
+    let best_effort = topics::topic(name).is_some_and(|t| t.qos == QosClass::SensorData);
+    let qos = if best_effort {
+        Qos::best_effort()
+    } else {
+        Qos::reliable()
+    };
+    TopicSpec::new(&format!("/{name}"), T::TYPE_NAME, &schema, &[qos])
 }
 
 /// Writes the run as the bag folder `directory` (log time = sim time from 0).
@@ -142,13 +151,13 @@ pub fn record_run(
     let fail = |e: rosbag::BagError| e.to_string();
     let mut writer = BagWriter::create(directory, options).map_err(fail)?;
     let state = writer
-        .add_topic(topic_spec::<StateEstimate>("/state")?)
+        .add_topic(topic_spec::<StateEstimate>(topics::STATE)?)
         .map_err(fail)?;
     let voltage = writer
-        .add_topic(topic_spec::<VoltageCommand>("/voltage_command")?)
+        .add_topic(topic_spec::<VoltageCommand>(topics::VOLTAGE_COMMAND)?)
         .map_err(fail)?;
     let disturbance = writer
-        .add_topic(topic_spec::<AppliedDisturbance>("/disturbance")?)
+        .add_topic(topic_spec::<AppliedDisturbance>(topics::DISTURBANCE)?)
         .map_err(fail)?;
     writer.add_metadata("balancebot", entries).map_err(fail)?;
     for sample in &run.trajectory.samples {

@@ -17,6 +17,7 @@
 use crate::model;
 use crate::scenario::{self, Run};
 use crate::setup::{self, Setup};
+use balancebot_msgs::topics;
 use controller::Strategy;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -70,7 +71,7 @@ impl PlantSide {
 }
 
 /// The hardware bridge's node and binary name.
-pub const HW_BRIDGE_NODE: &str = "hw_bridge";
+pub const HW_BRIDGE_NODE: &str = topics::HW_BRIDGE_NODE;
 
 /// What `balancebot run` was asked to do.
 #[derive(Clone, Debug)]
@@ -94,7 +95,7 @@ pub struct LaunchOptions {
 }
 
 /// The line the plant prints once the loop is connected.
-const READY_PREFIX: &str = "balancebot-ready";
+const READY_PREFIX: &str = topics::READY_LINE_PREFIX;
 
 /// The directory of the running executable: node binaries are built beside it.
 pub fn default_bin_dir() -> PathBuf {
@@ -574,8 +575,8 @@ fn start_recorder(
     // a topic no node of this run publishes would only be an empty channel in the bag: the
     // bridge's status in a simulation, /clock on hardware (it runs on the wall clock)
     let absent_topic = match options.plant {
-        PlantSide::Sim => "hw_bridge/status",
-        PlantSide::Hw { .. } => "clock",
+        PlantSide::Sim => topics::BRIDGE_STATUS,
+        PlantSide::Hw { .. } => topics::CLOCK,
     };
     let params = format!(
         "recorder:\n  ros__parameters:\n    exclude_topics: [{absent_topic}]\n    run:\n      bag_path: {}\n      use_sim_time: {}\n      provenance_file: {}\n",

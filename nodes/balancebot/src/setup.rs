@@ -9,49 +9,18 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Node names of the sections in the parameter files.
-pub const PLANT_NODE: &str = "plant_sim";
-pub const CONTROLLER_NODE: &str = "controller";
-pub const DISTURBANCE_NODE: &str = "disturbance";
+pub const PLANT_NODE: &str = balancebot_msgs::topics::PLANT_SIM_NODE;
+pub const CONTROLLER_NODE: &str = balancebot_msgs::topics::CONTROLLER_NODE;
+pub const DISTURBANCE_NODE: &str = balancebot_msgs::topics::DISTURBANCE_NODE;
 /// The run itself (duration, name): read by `balancebot sim` and the launcher.
 pub const RUN_NODE: &str = "balancebot";
 /// The group of keys that only a node binary reads (`run.time_mode`, …): the in-process runner
 /// leaves it out.
 pub const NODE_RUN_GROUP: &[&str] = &["run"];
 
-/// A parameter file shipped in `config/` and compiled into the binary, so the CLI works from
-/// any directory.
-pub struct BuiltinFile {
-    pub name: &'static str,
-    pub path: &'static str,
-    pub text: &'static str,
-}
-
-macro_rules! builtin {
-    ($name:literal, $path:literal) => {
-        BuiltinFile {
-            name: $name,
-            path: $path,
-            text: include_str!(concat!("../../../", $path)),
-        }
-    };
-}
-
-/// Table 1 and the plant defaults; loaded first.
-pub const ROBOT: BuiltinFile = builtin!("robot", "config/robot.yaml");
-
-/// Controller (and plant) presets: `paper` is Table 3 on the paper's eq. 5 plant, `nonlinear-12v`
-/// is tuned for the Table-1 nonlinear plant with a 12 V motor limit.
-pub const PRESETS: &[BuiltinFile] = &[
-    builtin!("paper", "config/presets/paper.yaml"),
-    builtin!("nonlinear-12v", "config/presets/nonlinear-12v.yaml"),
-];
-
-/// Scenarios: initial condition, disturbance and duration.
-pub const SCENARIOS: &[BuiltinFile] = &[
-    builtin!("paper-impulse", "config/scenarios/paper-impulse.yaml"),
-    builtin!("initial-tilt", "config/scenarios/initial-tilt.yaml"),
-    builtin!("quiet", "config/scenarios/quiet.yaml"),
-];
+/// The parameter files shipped in `config/`, compiled into the binary (the `balancebot_config`
+/// crate), so the CLI works from any directory.
+pub use balancebot_config::{BuiltinFile, PRESETS, ROBOT, SCENARIOS};
 
 /// The preset meant for a plant model.
 pub fn default_preset(model: PlantModel) -> &'static str {

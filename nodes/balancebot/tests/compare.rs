@@ -188,8 +188,7 @@ fn csv_rows(path: &Path) -> Vec<Vec<String>> {
 #[test]
 fn the_csvs_hold_five_controllers_beside_the_paper() {
     let dir = report("paper-linear");
-    let header =
-        "metric,unit,pd,pd_paper,lqr,lqr_paper,smc,smc_paper,flc,flc_paper,mpc,mpc_paper";
+    let header = "metric,unit,pd,pd_paper,lqr,lqr_paper,smc,smc_paper,flc,flc_paper,mpc,mpc_paper";
     for (file, upper_limits) in [
         ("table4_x.csv", ["1.52", "1", "0.27", "0.09"]),
         ("table5_theta.csv", ["0.98", "1", "0.14", "0.01"]),

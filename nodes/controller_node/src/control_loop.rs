@@ -98,6 +98,12 @@ impl ControlLoop {
             compute_time: self.last_compute_time.as_secs_f64(),
             rejected_inputs: s.rejected_inputs(),
             last_rejection: s.last_rejection().to_string(),
+            diagnostic_names: diagnostics
+                .values
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .collect(),
+            diagnostic_values: diagnostics.values.iter().map(|(_, v)| *v).collect(),
         }
     }
 }
@@ -158,6 +164,32 @@ mod tests {
         assert_eq!(output.voltage_v, 0.0);
         assert!(control.is_active());
         assert!(control.step(&tilted(0.05), 0.0, 0.001, None).voltage_v != 0.0);
+    }
+
+    #[test]
+    fn the_status_carries_the_controllers_own_diagnostics() {
+        let mut control = control_loop();
+        let mut config = control.switching().config().clone();
+        config.strategy = controller::Strategy::MPC;
+        control.reconfigure(config).unwrap();
+        control.step(&tilted(0.3), 0.0, 0.001, None);
+        let status = control.status(Header::default(), 0.001);
+        assert_eq!(status.strategy, "mpc");
+        let solves = status
+            .diagnostic_names
+            .iter()
+            .position(|n| n == "mpc_solves")
+            .expect("mpc_solves reported");
+        assert_eq!(status.diagnostic_values[solves], 1.0, "{status:?}");
+        assert!(status.diagnostic_names.iter().any(|n| n == "mpc_fallbacks"));
+        // the paper's four report none
+        let plain = control_loop();
+        assert!(
+            plain
+                .status(Header::default(), 0.001)
+                .diagnostic_names
+                .is_empty()
+        );
     }
 
     #[test]

@@ -24,12 +24,11 @@ use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-pub const NODE_NAME: &str = "controller";
+pub const NODE_NAME: &str = topics::CONTROLLER_NODE;
 
 /// The base configuration before `--params-file` and `-p`: the preset for the Table-1 plant,
 /// so the node runs without any file. Only its `controller` section is read.
-pub(crate) const BUILTIN_PARAMETERS: &str =
-    include_str!("../../../config/presets/nonlinear-12v.yaml");
+pub(crate) const BUILTIN_PARAMETERS: &str = balancebot_config::NODE_PRESET.text;
 
 /// How long one wait for a state blocks, so services and parameters stay served (lockstep).
 const LOCKSTEP_WAIT_LIMIT: Duration = Duration::from_millis(5);
@@ -78,7 +77,7 @@ pub fn run() -> Result<bool, String> {
         .parameters
         .load_str(
             BUILTIN_PARAMETERS,
-            "config/presets/nonlinear-12v.yaml (built in)",
+            &format!("{} (built in)", balancebot_config::NODE_PRESET.path),
         )
         .map_err(|e| e.to_string())?;
     let (sender, parameter_events) = mpsc::channel();

@@ -235,7 +235,7 @@ mod tests {
     use super::*;
     use std::sync::mpsc;
 
-    const PARAMS: &str = include_str!("../../../config/presets/nonlinear-12v.yaml");
+    const PARAMS: &str = balancebot_config::NODE_PRESET.text;
 
     fn gate() -> (Arc<ParameterGate>, mpsc::Receiver<ParameterEvent>) {
         let mut set = ParameterSet::new();

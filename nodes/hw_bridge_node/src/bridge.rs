@@ -15,7 +15,6 @@
 use crate::config::{BridgeConfig, LONG_ABOUT, NODE_NAME};
 use crate::link::{SerialLink, WriteOutcome};
 use crate::status;
-use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::geometry_msgs::{Quaternion, Vector3};
 use balancebot_msgs::sensor_msgs::{COVARIANCE_NOT_PROVIDED, Imu, JointState};
@@ -34,8 +33,9 @@ use hw_bridge::safety::{
 };
 use hw_bridge::units::TimestampUnwrapper;
 use plant_sim::State;
+use plant_sim::trajectory::{Sample, Trajectory};
 use rosnode::topics::{
-    DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND, WHEEL_JOINTS,
+    self, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
 use rosnode::{
     LogLevel, NodeSetup, PublishFailures, Publisher, RosArgs, RosNode, Server, StopFlag,
@@ -51,10 +51,6 @@ pub const SERIAL_POLL: Duration = Duration::from_micros(200);
 pub use rosnode::topics::{
     ARM_BRIDGE as ARM_SERVICE, BRIDGE_STATUS as STATUS_TOPIC, DISARM_BRIDGE as DISARM_SERVICE,
 };
-
-/// Frame of `state` and `joint_states`, as plant_sim's.
-const STATE_FRAME: &str = "base_link";
-const IMU_FRAME: &str = "imu_link";
 
 /// How many published states are remembered to find the IMU sample a command answers.
 const ORIGIN_MEMORY: usize = 512;
@@ -685,14 +681,13 @@ impl Bridge {
             self.origins.pop_front();
         }
         self.origins.push_back((stamp, sample.timestamp_us));
-        let header = Header::new(stamp, STATE_FRAME);
-        let result = self.io.state.publish(StateEstimate {
-            header: header.clone(),
-            position: state.position_m,
-            velocity: state.velocity_m_s,
-            tilt: state.tilt_rad,
-            tilt_rate: state.tilt_rate_rad_s,
-        });
+        let result = self.io.state.publish(topics::state_message(
+            stamp,
+            state.position_m,
+            state.velocity_m_s,
+            state.tilt_rad,
+            state.tilt_rate_rad_s,
+        ));
         self.publish_failures.check(&self.node, STATE, result);
 
         let si = self
@@ -705,7 +700,7 @@ impl Bridge {
             .calibration()
             .map_or([0.0; 3], |c| c.gyro_bias_rad_s);
         let imu = Imu {
-            header: Header::new(stamp, IMU_FRAME),
+            header: Header::new(stamp, topics::IMU_FRAME),
             orientation: Quaternion::from_pitch(state.tilt_rad),
             orientation_covariance: COVARIANCE_NOT_PROVIDED,
             angular_velocity: Vector3 {
@@ -725,13 +720,7 @@ impl Bridge {
         self.publish_failures.check(&self.node, IMU, result);
 
         let r = self.config.estimation.odometry.encoder.wheel_radius_m;
-        let joints = JointState {
-            header,
-            name: WHEEL_JOINTS.iter().map(|n| n.to_string()).collect(),
-            position: vec![state.position_m / r; WHEEL_JOINTS.len()],
-            velocity: vec![state.velocity_m_s / r; WHEEL_JOINTS.len()],
-            effort: Vec::new(),
-        };
+        let joints = topics::wheel_joint_states(stamp, state.position_m, state.velocity_m_s, r);
         let result = self.io.joint_states.publish(joints);
         self.publish_failures
             .check(&self.node, JOINT_STATES, result);

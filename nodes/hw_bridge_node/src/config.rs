@@ -8,7 +8,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Default node name (`-r __node:=…` overrides it).
-pub const NODE_NAME: &str = "hw_bridge";
+pub const NODE_NAME: &str = rosnode::topics::HW_BRIDGE_NODE;
 
 /// Largest accepted `run.duration_s`, as plant_sim's.
 pub const MAX_DURATION_S: f64 = 1.0e6;
@@ -257,11 +257,8 @@ mod tests {
     #[test]
     fn the_config_file_is_valid_and_holds_the_defaults() {
         let mut set = ParameterSet::new();
-        set.load_str(
-            include_str!("../../../config/hw_bridge.yaml"),
-            "hw_bridge.yaml",
-        )
-        .unwrap();
+        set.load_str(balancebot_config::HW_BRIDGE.text, "hw_bridge.yaml")
+            .unwrap();
         set.set_override(NODE_NAME, "port", "/dev/ttyACM0").unwrap();
         let config = BridgeConfig::read(&set, NODE_NAME).unwrap();
         let defaults = BridgeConfig {

@@ -36,7 +36,7 @@ pub const READY_PREFIX: &str = "mcu_emulator-ready";
 /// Section of `--params-file` the emulator reads.
 pub const PARAMS_NODE: &str = "mcu_emulator";
 
-/// Header of the truth CSV: the columns of `balancebot::runner::Trajectory::to_csv`.
+/// Header of the truth CSV: the columns of `plant_sim::trajectory::Trajectory::to_csv`.
 pub const TRUTH_HEADER: &str = "t,x,x_dot,theta,theta_dot,voltage";
 
 /// Header of the latency CSV.

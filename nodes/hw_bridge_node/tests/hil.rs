@@ -355,7 +355,7 @@ fn lqr_balances_the_emulated_robot_through_the_bridge() {
     // The bridge's own CSV is the launcher's format, readable as a trajectory, and its estimate
     // saw the same robot: upright, and never far from the truth's range.
     let text = std::fs::read_to_string(&estimate).unwrap();
-    let trajectory = balancebot::runner::Trajectory::from_csv(&text, "estimate.csv").unwrap();
+    let trajectory = plant_sim::trajectory::Trajectory::from_csv(&text, "estimate.csv").unwrap();
     assert!(
         trajectory.samples.len() > 2500,
         "{} rows in 5 s at 1 kHz",

@@ -16,6 +16,7 @@ pub mod paper_linear;
 pub mod params;
 pub mod rk4;
 pub mod simulator;
+pub mod trajectory;
 
 use nalgebra::Vector4;
 

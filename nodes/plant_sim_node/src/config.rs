@@ -6,7 +6,7 @@ use serde::Deserialize;
 use std::path::PathBuf;
 
 /// Default node name (`-r __node:=…` overrides it).
-pub const NODE_NAME: &str = "plant_sim";
+pub const NODE_NAME: &str = rosnode::topics::PLANT_SIM_NODE;
 
 /// The parameter group this node keeps for itself; everything else belongs to `PlantConfig`.
 pub const RUN_GROUP: &str = "run";

@@ -14,9 +14,9 @@ pub mod shell;
 
 use crate::config::{LONG_ABOUT, NODE_NAME, NodeConfig, TimeMode};
 use crate::shell::{PlantConstants, Shell};
-use balancebot::runner::Trajectory;
 use clap::Parser;
 use plant_sim::simulator::Simulator;
+use plant_sim::trajectory::Trajectory;
 use rosnode::{LogLevel, NodeSetup, RosArgs, RosNode};
 use std::process::ExitCode;
 

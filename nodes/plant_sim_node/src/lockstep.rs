@@ -7,11 +7,11 @@
 use crate::Outcome;
 use crate::config::RunConfig;
 use crate::shell::{Shell, disturbance_is_finite};
-use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
 use disturbance::Injected;
 use plant_sim::simulator::{Simulator, StepReport};
+use plant_sim::trajectory::{Sample, Trajectory};
 use plant_sim::{PlantInput, State};
 use rosnode::StopFlag;
 use rosnode::topics::{DISTURBANCE, LOCKSTEP_RESEND, VOLTAGE_COMMAND};

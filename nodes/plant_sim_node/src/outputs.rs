@@ -9,22 +9,19 @@ use balancebot_msgs::sensor_msgs::{COVARIANCE_NOT_PROVIDED, Imu, JointState};
 use balancebot_msgs::std_msgs::Header;
 use plant_sim::simulator::Simulator;
 use plant_sim::{PlantInput, State};
-use rosnode::topics::WHEEL_JOINTS;
+use rosnode::topics;
 
-/// Frame of the ground-truth state (the robot's base).
-pub const STATE_FRAME: &str = "base_link";
-/// Frame of the simulated IMU, fixed to the body.
-pub const IMU_FRAME: &str = "imu_link";
+pub use rosnode::topics::{IMU_FRAME, STATE_FRAME};
 
 /// The ground-truth `state` message.
 pub fn state_estimate(state: &State, stamp: Time) -> StateEstimate {
-    StateEstimate {
-        header: Header::new(stamp, STATE_FRAME),
-        position: state.position_m,
-        velocity: state.velocity_m_s,
-        tilt: state.tilt_rad,
-        tilt_rate: state.tilt_rate_rad_s,
-    }
+    topics::state_message(
+        stamp,
+        state.position_m,
+        state.velocity_m_s,
+        state.tilt_rad,
+        state.tilt_rate_rad_s,
+    )
 }
 
 /// The axle acceleration `ẍ` (m/s²) the plant derivative gives at `state` under `input`.
@@ -58,18 +55,9 @@ pub fn imu(state: &State, axle_acceleration_m_s2: f64, gravity_m_s2: f64, stamp:
     }
 }
 
-/// Both wheels' joint states: angle `x / r` (rad) and rate `ẋ / r` (rad/s), no effort. Both
-/// wheels turn together because the motion is planar.
+/// Both wheels' joint states ([`topics::wheel_joint_states`]).
 pub fn joint_states(state: &State, wheel_radius_m: f64, stamp: Time) -> JointState {
-    let angle_rad = state.position_m / wheel_radius_m;
-    let rate_rad_s = state.velocity_m_s / wheel_radius_m;
-    JointState {
-        header: Header::new(stamp, STATE_FRAME),
-        name: WHEEL_JOINTS.iter().map(|name| name.to_string()).collect(),
-        position: vec![angle_rad; WHEEL_JOINTS.len()],
-        velocity: vec![rate_rad_s; WHEEL_JOINTS.len()],
-        effort: Vec::new(),
-    }
+    topics::wheel_joint_states(stamp, state.position_m, state.velocity_m_s, wheel_radius_m)
 }
 
 #[cfg(test)]

@@ -13,12 +13,12 @@
 use crate::Outcome;
 use crate::config::RunConfig;
 use crate::shell::{Shell, disturbance_is_finite};
-use balancebot::runner::{Sample, Trajectory};
 use balancebot_msgs::builtin_interfaces::Time;
 use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
 use disturbance::Injected;
 use plant_sim::PlantInput;
 use plant_sim::simulator::Simulator;
+use plant_sim::trajectory::{Sample, Trajectory};
 use rosnode::LogLevel;
 use rosnode::StopFlag;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};

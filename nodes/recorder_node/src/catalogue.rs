@@ -1,11 +1,6 @@
-//! The project's topics (rosnode's topic table) with the QoS a recorder and a player use.
+//! The project's topics (the contract's table, `balancebot_msgs::topics`) with the QoS a
+//! recorder and a player use.
 
-use balancebot_msgs::RosMessage;
-use balancebot_msgs::rosgraph_msgs::Clock;
-use balancebot_msgs::sensor_msgs::{Imu, JointState};
-use balancebot_msgs::{
-    AppliedDisturbance, BridgeStatus, ControllerStatus, StateEstimate, VoltageCommand,
-};
 use ros2_client::QosProfile;
 use ros2_client::qos::History;
 use rosbag::qos::Qos;
@@ -74,27 +69,17 @@ pub fn player_qos(name: &str, offered: Option<&[Qos]>) -> QosProfile {
     }
 }
 
-/// Every topic of `rosnode::topics`, `clock` first (it sets the log time of the others).
+/// Every topic of the contract (`balancebot_msgs::topics::TOPICS`), `clock` first (it sets the
+/// log time of the others).
 pub fn catalogue() -> Vec<CatalogueEntry> {
-    let entry = |name, type_name, offered_best_effort| CatalogueEntry {
-        name,
-        type_name,
-        offered_best_effort,
-    };
-    vec![
-        entry(topics::CLOCK, Clock::TYPE_NAME, false),
-        entry(topics::STATE, StateEstimate::TYPE_NAME, false),
-        entry(topics::IMU, Imu::TYPE_NAME, true),
-        entry(topics::JOINT_STATES, JointState::TYPE_NAME, true),
-        entry(topics::VOLTAGE_COMMAND, VoltageCommand::TYPE_NAME, false),
-        entry(topics::DISTURBANCE, AppliedDisturbance::TYPE_NAME, false),
-        entry(
-            topics::CONTROLLER_STATUS,
-            ControllerStatus::TYPE_NAME,
-            false,
-        ),
-        entry(topics::BRIDGE_STATUS, BridgeStatus::TYPE_NAME, false),
-    ]
+    topics::TOPICS
+        .iter()
+        .map(|topic| CatalogueEntry {
+            name: topic.name,
+            type_name: topic.type_name,
+            offered_best_effort: topic.qos.best_effort(),
+        })
+        .collect()
 }
 
 /// The catalogue entry whose type is `type_name`, if the project knows that type.
