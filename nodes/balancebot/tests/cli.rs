@@ -88,13 +88,13 @@ fn negative_mass_is_rejected_with_its_range() {
     assert_eq!(
         e,
         format!(
-            "balancebot: {file_text}: parameter 'plant_sim.robot.pendulum_mass_kg': must be > 0 (got -1.5)"
+            "balancebot: {file_text}: parameter 'plant_sim.robot.pendulum_mass_kg': must be within [0.001, 1000] (got -1.5)"
         )
     );
     let e = one_line_error(&["model", "--param", "plant_sim.robot.pendulum_mass_kg:=-2"]);
     assert_eq!(
         e,
-        "balancebot: command line: parameter 'plant_sim.robot.pendulum_mass_kg': must be > 0 (got -2)"
+        "balancebot: command line: parameter 'plant_sim.robot.pendulum_mass_kg': must be within [0.001, 1000] (got -2)"
     );
 }
 

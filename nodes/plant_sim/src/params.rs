@@ -3,12 +3,34 @@
 //!
 //! Every field carries its SI unit in its name. Missing keys take their defaults (Table 1 for the
 //! robot), unknown keys are rejected, and [`Validate`] rejects values that make no physical sense
-//! with the key relative to the section (e.g. `robot.pendulum_mass_kg`).
+//! with the key relative to the section (e.g. `robot.pendulum_mass_kg`), the value and the
+//! allowed range, in one line.
+//!
+//! The ranges (both ends included unless marked):
+//!
+//! | key | range | why |
+//! |---|---|---|
+//! | `integration_step_s` | [`MIN_INTEGRATION_STEP_S`] (1 µs) … [`MAX_INTEGRATION_STEP_S`] (10 ms) | below 1 µs RK4 gains nothing on poles of 14–100 rad/s and costs a million steps per simulated second; above 10 ms it stops resolving them |
+//! | `voltage_limit_v` | (0, 1000] V | 0 is a motor that cannot move; no balancing robot's driver gives kilovolts |
+//! | `viscous_friction_n_s_per_m` | [0, 1000] N·s/m | |
+//! | `input_delay_s` | [0, [`MAX_INPUT_DELAY_S`]] s | |
+//! | `initial_state.tilt_rad` | (−π, π] rad | an angle: every lean has one value there |
+//! | `initial_state.position_m` | [−1000, 1000] m | |
+//! | `initial_state.velocity_m_s`, `initial_state.tilt_rate_rad_s` | [−100, 100] m/s, rad/s | 360 km/h; 16 turns a second |
+//! | `robot.*_mass_kg` | [0.001, 1000] kg | |
+//! | `robot.wheel_radius_m`, `robot.pendulum_length_m` | [0.001, 10] m | |
+//! | `robot.*_inertia_kg_m2` | [1e-9, 1000] kg·m² | |
+//! | `robot.armature_resistance_ohm` | [0.001, 10000] Ω | |
+//! | `robot.gravity_m_s2` | [0.1, 100] m/s² | the Moon is 1.6, Jupiter 24.8 |
+//! | `robot.motor_torque_constant_n_m_per_a`, `robot.back_emf_constant_v_s_per_rad` | [0, 100] | 0 is a meaningful experiment (no motor, no back-EMF) |
+//!
+//! Table 1's values sit well inside every range (by at least a factor of 100 each way for the
+//! masses, lengths and inertias), and within them α, β and the dynamics stay finite.
 
 use crate::nonlinear::NonlinearPlant;
 use crate::paper_linear::PaperLinearPlant;
 use crate::{Plant, State};
-use params::{ParamError, Validate, require_finite, require_non_negative, require_positive};
+use params::{ParamError, Validate, require_finite, require_in_range};
 use serde::{Deserialize, Serialize};
 
 /// Physical constants of the robot, as in the paper's Table 1 (symbols in brackets).
@@ -76,23 +98,42 @@ impl Default for RobotParams {
 
 impl Validate for RobotParams {
     fn validate(&self) -> Result<(), ParamError> {
-        // Km = 0 or Ke = 0 are meaningful experiments (no motor, no back-EMF); the rest must be > 0.
-        require_non_negative(
-            "motor_torque_constant_n_m_per_a",
-            self.motor_torque_constant_n_m_per_a,
-        )?;
-        require_non_negative(
-            "back_emf_constant_v_s_per_rad",
-            self.back_emf_constant_v_s_per_rad,
-        )?;
-        require_positive("pendulum_mass_kg", self.pendulum_mass_kg)?;
-        require_positive("wheel_mass_kg", self.wheel_mass_kg)?;
-        require_positive("armature_resistance_ohm", self.armature_resistance_ohm)?;
-        require_positive("wheel_radius_m", self.wheel_radius_m)?;
-        require_positive("pendulum_length_m", self.pendulum_length_m)?;
-        require_positive("gravity_m_s2", self.gravity_m_s2)?;
-        require_positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2)?;
-        require_positive("pendulum_inertia_kg_m2", self.pendulum_inertia_kg_m2)?;
+        // Km = 0 or Ke = 0 are meaningful experiments (no motor, no back-EMF); the rest must be
+        // > 0. Ranges: the module's table.
+        for (key, value, low, high) in [
+            (
+                "motor_torque_constant_n_m_per_a",
+                self.motor_torque_constant_n_m_per_a,
+                0.0,
+                100.0,
+            ),
+            (
+                "back_emf_constant_v_s_per_rad",
+                self.back_emf_constant_v_s_per_rad,
+                0.0,
+                100.0,
+            ),
+            ("pendulum_mass_kg", self.pendulum_mass_kg, 1e-3, 1e3),
+            ("wheel_mass_kg", self.wheel_mass_kg, 1e-3, 1e3),
+            (
+                "armature_resistance_ohm",
+                self.armature_resistance_ohm,
+                1e-3,
+                1e4,
+            ),
+            ("wheel_radius_m", self.wheel_radius_m, 1e-3, 10.0),
+            ("pendulum_length_m", self.pendulum_length_m, 1e-3, 10.0),
+            ("gravity_m_s2", self.gravity_m_s2, 0.1, 100.0),
+            ("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2, 1e-9, 1e3),
+            (
+                "pendulum_inertia_kg_m2",
+                self.pendulum_inertia_kg_m2,
+                1e-9,
+                1e3,
+            ),
+        ] {
+            require_in_range(key, value, low, high)?;
+        }
         Ok(())
     }
 }
@@ -142,10 +183,19 @@ impl InitialState {
 
 impl Validate for InitialState {
     fn validate(&self) -> Result<(), ParamError> {
-        require_finite("position_m", self.position_m)?;
-        require_finite("velocity_m_s", self.velocity_m_s)?;
+        require_in_range("position_m", self.position_m, -1e3, 1e3)?;
+        require_in_range("velocity_m_s", self.velocity_m_s, -100.0, 100.0)?;
         require_finite("tilt_rad", self.tilt_rad)?;
-        require_finite("tilt_rate_rad_s", self.tilt_rate_rad_s)
+        if !(self.tilt_rad > -std::f64::consts::PI && self.tilt_rad <= std::f64::consts::PI) {
+            return Err(ParamError::new(
+                "tilt_rad",
+                format!(
+                    "must be within (−π, π] = (-3.141592653589793, 3.141592653589793] (got {})",
+                    self.tilt_rad
+                ),
+            ));
+        }
+        require_in_range("tilt_rate_rad_s", self.tilt_rate_rad_s, -100.0, 100.0)
     }
 }
 
@@ -157,12 +207,17 @@ pub const MAX_INPUT_DELAY_S: f64 = 1.0;
 /// for Table 1, ~100 rad/s under the stiffer closed loops) to the accuracy the tests rely on.
 pub const MAX_INTEGRATION_STEP_S: f64 = 0.01;
 
+/// Smallest accepted integration step (and so the floor of any step the simulator takes): below
+/// it RK4's error on these poles (∝ h⁴) is far under f64's resolution of the state, and a
+/// simulated second costs more than a million steps.
+pub const MIN_INTEGRATION_STEP_S: f64 = 1e-6;
+
 /// Parameters of the `plant_sim` node.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlantConfig {
     pub model: PlantModel,
-    /// Fixed RK4 step, s; in `(0, 0.01]`.
+    /// Fixed RK4 step, s; in `[1e-6, 0.01]`.
     pub integration_step_s: f64,
     /// Clip the motor voltage to `±voltage_limit_v` before it reaches the plant.
     pub voltage_saturation: bool,
@@ -223,20 +278,24 @@ pub fn build_plant(config: &PlantConfig) -> Result<Box<dyn Plant>, ParamError> {
 
 impl Validate for PlantConfig {
     fn validate(&self) -> Result<(), ParamError> {
-        require_positive("integration_step_s", self.integration_step_s)?;
-        if self.integration_step_s > MAX_INTEGRATION_STEP_S {
+        require_in_range(
+            "integration_step_s",
+            self.integration_step_s,
+            MIN_INTEGRATION_STEP_S,
+            MAX_INTEGRATION_STEP_S,
+        )?;
+        require_finite("voltage_limit_v", self.voltage_limit_v)?;
+        if !(self.voltage_limit_v > 0.0 && self.voltage_limit_v <= 1e3) {
             return Err(ParamError::new(
-                "integration_step_s",
-                format!(
-                    "must be ≤ {MAX_INTEGRATION_STEP_S} (got {})",
-                    self.integration_step_s
-                ),
+                "voltage_limit_v",
+                format!("must be within (0, 1000] (got {})", self.voltage_limit_v),
             ));
         }
-        require_positive("voltage_limit_v", self.voltage_limit_v)?;
-        require_non_negative(
+        require_in_range(
             "viscous_friction_n_s_per_m",
             self.viscous_friction_n_s_per_m,
+            0.0,
+            1e3,
         )?;
         params::require_in_range("input_delay_s", self.input_delay_s, 0.0, MAX_INPUT_DELAY_S)?;
         self.initial_state

@@ -50,37 +50,73 @@ fn bad_values_name_their_keys() {
         (
             "robot: {pendulum_mass_kg: -1.5}",
             "plant_sim.robot.pendulum_mass_kg",
-            "must be > 0",
+            "must be within [0.001, 1000] (got -1.5)",
         ),
         (
             "robot: {wheel_radius_m: 0}",
             "plant_sim.robot.wheel_radius_m",
-            "must be > 0",
+            "must be within [0.001, 10] (got 0)",
         ),
         (
             "robot: {pendulum_inertia_kg_m2: 0.0}",
             "plant_sim.robot.pendulum_inertia_kg_m2",
-            "must be > 0",
+            "must be within [0.000000001, 1000] (got 0)",
         ),
         (
             "integration_step_s: 0.02",
             "plant_sim.integration_step_s",
-            "≤ 0.01",
+            "must be within [0.000001, 0.01] (got 0.02)",
         ),
         (
             "integration_step_s: 0",
             "plant_sim.integration_step_s",
-            "must be > 0",
+            "must be within [0.000001, 0.01] (got 0)",
         ),
         (
             "viscous_friction_n_s_per_m: -0.1",
             "plant_sim.viscous_friction_n_s_per_m",
-            "≥ 0",
+            "must be within [0, 1000] (got -0.1)",
         ),
         (
             "voltage_limit_v: 0",
             "plant_sim.voltage_limit_v",
-            "must be > 0",
+            "must be within (0, 1000] (got 0)",
+        ),
+        // ranges beyond which the values make no physical or numerical sense (issue 15)
+        (
+            "integration_step_s: 1.0e-9",
+            "plant_sim.integration_step_s",
+            "must be within [0.000001, 0.01] (got 0.000000001)",
+        ),
+        (
+            "initial_state: {tilt_rad: 1.0e308}",
+            "plant_sim.initial_state.tilt_rad",
+            "must be within (−π, π] = (-3.141592653589793, 3.141592653589793] (got 100000000",
+        ),
+        (
+            "initial_state: {tilt_rad: -3.141592653589793}",
+            "plant_sim.initial_state.tilt_rad",
+            "(got -3.141592653589793)",
+        ),
+        (
+            "initial_state: {velocity_m_s: 1.0e6}",
+            "plant_sim.initial_state.velocity_m_s",
+            "must be within [-100, 100] (got 1000000)",
+        ),
+        (
+            "robot: {pendulum_mass_kg: 1.0e300}",
+            "plant_sim.robot.pendulum_mass_kg",
+            "must be within [0.001, 1000]",
+        ),
+        (
+            "robot: {gravity_m_s2: 1.0e-300}",
+            "plant_sim.robot.gravity_m_s2",
+            "must be within [0.1, 100]",
+        ),
+        (
+            "voltage_limit_v: 1.0e9",
+            "plant_sim.voltage_limit_v",
+            "must be within (0, 1000] (got 1000000000)",
         ),
         ("model: linear", "plant_sim.model", "paper-linear"),
         (
@@ -105,6 +141,21 @@ fn bad_values_name_their_keys() {
             e.contains(&format!("'{key}'")) && e.contains(problem),
             "{body}: {e}"
         );
+    }
+}
+
+#[test]
+fn range_edges_are_accepted() {
+    for body in [
+        "initial_state: {tilt_rad: 3.141592653589793}",
+        "integration_step_s: 0.000001",
+        "integration_step_s: 0.01",
+        "voltage_limit_v: 1000",
+        "robot: {pendulum_mass_kg: 0.001, wheel_mass_kg: 1000}",
+        "robot: {wheel_inertia_kg_m2: 1.0e-9, gravity_m_s2: 0.1}",
+    ] {
+        read(&format!("plant_sim:\n  ros__parameters:\n    {body}\n"))
+            .unwrap_or_else(|e| panic!("{body}: {e}"));
     }
 }
 
