@@ -9,6 +9,7 @@ pub mod compare;
 pub mod format;
 pub mod interrupt;
 pub mod launch;
+pub mod margins;
 pub mod metrics;
 pub mod model;
 pub mod paper;

@@ -71,9 +71,11 @@ pub struct Drawn {
     pub clipped: Vec<(String, f64, f64)>,
 }
 
-const FONT: &str = "sans-serif";
+/// The family name the embedded font is registered under.
+pub const FONT: &str = "sans-serif";
 
-fn register_font() {
+/// Registers the embedded DejaVu Sans as [`FONT`] (once); call before drawing text.
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // the bytes are a valid TrueType font shipped by the `dejavu` crate

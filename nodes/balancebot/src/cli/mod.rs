@@ -8,6 +8,7 @@ mod analyze;
 mod bag;
 mod compare;
 mod flc_surface;
+mod margins;
 mod metrics;
 mod model;
 mod replay;
@@ -47,6 +48,12 @@ enum Command {
     /// transfer function, the LQR gain for the configured Q, R and the closed-loop eigenvalues,
     /// beside the paper's eq. 5/6.
     Model(model::Args),
+    /// Each controller's loop broken at the plant input, on the linearised plant: gain, phase
+    /// and delay margins (continuous, and the sampled loop's in whole control periods of
+    /// `plant_sim.input_delay_s`), closed-loop poles, Bode and Nyquist plots (--plots DIR).
+    /// PD, LQR and SMC as linear laws, FLC through its local slope around zero, MPC through
+    /// its unconstrained law.
+    Margins(margins::Args),
     /// Run a scenario in-process (lockstep, deterministic) and print the metric table.
     Sim(sim::Args),
     /// Run a scenario over DDS with the node processes (plant_sim or hw_bridge, controller,
@@ -175,6 +182,7 @@ pub fn main_with(extra: &[&'static dyn ControllerKind]) -> ExitCode {
 fn dispatch(command: Command) -> Result<(), Error> {
     match command {
         Command::Model(args) => model::run(args),
+        Command::Margins(args) => margins::run(args),
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Replay(args) => replay::run(args),
