@@ -82,7 +82,9 @@ impl ProfileKind {
 /// | `random_sign` | random-pushes | negate each push with probability ½ | `false` |
 ///
 /// A key that the chosen profile does not read is an error, so that a typo'd or forgotten
-/// setting never silently does nothing.
+/// setting never silently does nothing. Amplitudes (and a ramp's slope, per second) are bounded
+/// by [`Injection`]'s [`max_magnitude`]: 10 kN, 1 kN·m, 1 kV or 1 km, beyond which the plant's
+/// state leaves any physical (and soon any finite) range.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceConfig {
@@ -120,6 +122,18 @@ pub struct DisturbanceConfig {
     pub random_sign: Option<bool>,
 }
 
+/// The largest magnitude a profile may reach at `injection`, in its unit: ten thousand times the
+/// paper's push for a force, a kilonewton-metre for a torque, the plant's largest voltage limit,
+/// the plant's largest initial position.
+pub fn max_magnitude(injection: Injection) -> f64 {
+    match injection {
+        Injection::BodyForce => 1e4,
+        Injection::PitchTorque => 1e3,
+        Injection::Voltage => 1e3,
+        Injection::PositionOffset => 1e3,
+    }
+}
+
 impl DisturbanceConfig {
     /// The paper's "impulse of 1 cm for 0.2 s" as we read it (see the crate doc): a body-force
     /// pulse of `2·d·α/T²` = 1.05 N for 0.2 s from 1 s, `α` from Table 1.
@@ -144,12 +158,12 @@ impl DisturbanceConfig {
         let profile = match self.profile {
             ProfileKind::None => AnyProfile::None,
             ProfileKind::Pulse => AnyProfile::Pulse(Pulse {
-                amplitude: self.required_finite("amplitude", self.amplitude)?,
+                amplitude: self.required_magnitude("amplitude", self.amplitude)?,
                 start_s,
                 duration_s: self.required_positive("duration_s", self.duration_s)?,
             }),
             ProfileKind::Step => AnyProfile::Step(Step {
-                amplitude: self.required_finite("amplitude", self.amplitude)?,
+                amplitude: self.required_magnitude("amplitude", self.amplitude)?,
                 start_s,
             }),
             ProfileKind::Ramp => {
@@ -161,7 +175,7 @@ impl DisturbanceConfig {
                     None => None,
                 };
                 AnyProfile::Ramp(Ramp {
-                    slope_per_s: self.required_finite("slope_per_s", self.slope_per_s)?,
+                    slope_per_s: self.required_magnitude("slope_per_s", self.slope_per_s)?,
                     start_s,
                     end_s,
                     hold: self.hold.unwrap_or(true),
@@ -181,7 +195,7 @@ impl DisturbanceConfig {
                     return Err(ParamError::new("count", "must be ≥ 1 (got 0)"));
                 }
                 AnyProfile::PulseTrain(PulseTrain {
-                    amplitude: self.required_finite("amplitude", self.amplitude)?,
+                    amplitude: self.required_magnitude("amplitude", self.amplitude)?,
                     start_s,
                     width_s,
                     period_s,
@@ -221,8 +235,8 @@ impl DisturbanceConfig {
                 ),
             ));
         }
-        let amplitude_min = self.required_finite("amplitude_min", self.amplitude_min)?;
-        let amplitude_max = self.required_finite("amplitude_max", self.amplitude_max)?;
+        let amplitude_min = self.required_magnitude("amplitude_min", self.amplitude_min)?;
+        let amplitude_max = self.required_magnitude("amplitude_max", self.amplitude_max)?;
         if amplitude_min > amplitude_max {
             return Err(ParamError::new(
                 "amplitude_max",
@@ -301,6 +315,24 @@ impl DisturbanceConfig {
         Ok(value)
     }
 
+    /// A required value within ±[`max_magnitude`] of the injection point.
+    fn required_magnitude(&self, key: &str, value: Option<f64>) -> Result<f64, ParamError> {
+        let value = self.required_finite(key, value)?;
+        let bound = max_magnitude(self.injection);
+        if value.abs() > bound {
+            return Err(ParamError::new(
+                key,
+                format!(
+                    "must be within [-{bound}, {bound}] {} at injection '{}' (got {})",
+                    self.injection.unit(),
+                    injection_name(self.injection),
+                    params::number(value)
+                ),
+            ));
+        }
+        Ok(value)
+    }
+
     fn required_positive(&self, key: &str, value: Option<f64>) -> Result<f64, ParamError> {
         let value = self.required(key, value)?;
         require_positive(key, value)?;
@@ -311,6 +343,15 @@ impl DisturbanceConfig {
 impl Validate for DisturbanceConfig {
     fn validate(&self) -> Result<(), ParamError> {
         self.build().map(drop)
+    }
+}
+
+fn injection_name(injection: Injection) -> &'static str {
+    match injection {
+        Injection::BodyForce => "body-force",
+        Injection::PitchTorque => "pitch-torque",
+        Injection::Voltage => "voltage",
+        Injection::PositionOffset => "position-offset",
     }
 }
 

@@ -42,7 +42,7 @@ mod step;
 
 pub use config::{
     AnyProfile, Disturbance, DisturbanceConfig, PAPER_IMPULSE_DISPLACEMENT_M,
-    PAPER_IMPULSE_DURATION_S, PAPER_IMPULSE_START_S, ProfileKind,
+    PAPER_IMPULSE_DURATION_S, PAPER_IMPULSE_START_S, ProfileKind, max_magnitude,
 };
 pub use injection::{Injected, Injection};
 pub use pulse::{Pulse, PulseTrain};

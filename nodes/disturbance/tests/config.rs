@@ -202,3 +202,38 @@ fn validation_error_through_params_names_the_file_and_full_key() {
         "disturbance.yaml: parameter 'disturbance.duration_s': must be > 0 (got -1)"
     );
 }
+
+#[test]
+fn amplitudes_beyond_the_injection_points_range_are_refused() {
+    let e = read("    profile: pulse\n    amplitude: 1.0e300\n    duration_s: 0.2\n").unwrap_err();
+    assert_eq!(
+        e,
+        "disturbance.yaml: parameter 'disturbance.amplitude': must be within [-10000, 10000] N at injection 'body-force' (got 1e300)"
+    );
+    for (body, key) in [
+        (
+            "profile: step\n    injection: voltage\n    amplitude: -1001",
+            "amplitude",
+        ),
+        (
+            "profile: ramp\n    injection: pitch-torque\n    slope_per_s: 2.0e3",
+            "slope_per_s",
+        ),
+        (
+            "profile: random-pushes\n    end_s: 10\n    mean_interval_s: 1\n    width_s: 0.1\n    amplitude_min: 0\n    amplitude_max: 1.0e7",
+            "amplitude_max",
+        ),
+    ] {
+        let e = read(&format!("    {body}\n")).unwrap_err();
+        assert!(
+            e.contains(&format!("'disturbance.{key}': must be within")),
+            "{body}: {e}"
+        );
+    }
+    // the edge itself is allowed
+    read("    profile: step\n    injection: position-offset\n    amplitude: -1000\n").unwrap();
+    assert_eq!(
+        disturbance::max_magnitude(disturbance::Injection::BodyForce),
+        1e4
+    );
+}

@@ -74,6 +74,17 @@ pub trait Validate {
     fn validate(&self) -> Result<(), ParamError>;
 }
 
+/// `value` as a message shows it: plainly between 1e-5 and 1e16 in magnitude (`0.02`, `-1.5`,
+/// `1000`), in exponent form beyond (`1e-9`, `1e308`, where plain digits would run to hundreds).
+pub fn number(value: f64) -> String {
+    let magnitude = value.abs();
+    if value == 0.0 || !value.is_finite() || (1e-5..1e16).contains(&magnitude) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}
+
 /// `value` must be finite.
 pub fn require_finite(key: &str, value: f64) -> Result<(), ParamError> {
     if value.is_finite() {
@@ -92,7 +103,10 @@ pub fn require_positive(key: &str, value: f64) -> Result<(), ParamError> {
     if value > 0.0 {
         Ok(())
     } else {
-        Err(ParamError::new(key, format!("must be > 0 (got {value})")))
+        Err(ParamError::new(
+            key,
+            format!("must be > 0 (got {})", number(value)),
+        ))
     }
 }
 
@@ -102,7 +116,10 @@ pub fn require_non_negative(key: &str, value: f64) -> Result<(), ParamError> {
     if value >= 0.0 {
         Ok(())
     } else {
-        Err(ParamError::new(key, format!("must be ≥ 0 (got {value})")))
+        Err(ParamError::new(
+            key,
+            format!("must be ≥ 0 (got {})", number(value)),
+        ))
     }
 }
 
@@ -114,7 +131,12 @@ pub fn require_in_range(key: &str, value: f64, low: f64, high: f64) -> Result<()
     } else {
         Err(ParamError::new(
             key,
-            format!("must be within [{low}, {high}] (got {value})"),
+            format!(
+                "must be within [{}, {}] (got {})",
+                number(low),
+                number(high),
+                number(value)
+            ),
         ))
     }
 }

@@ -191,7 +191,7 @@ impl Validate for InitialState {
                 "tilt_rad",
                 format!(
                     "must be within (−π, π] = (-3.141592653589793, 3.141592653589793] (got {})",
-                    self.tilt_rad
+                    params::number(self.tilt_rad)
                 ),
             ));
         }
@@ -288,7 +288,10 @@ impl Validate for PlantConfig {
         if !(self.voltage_limit_v > 0.0 && self.voltage_limit_v <= 1e3) {
             return Err(ParamError::new(
                 "voltage_limit_v",
-                format!("must be within (0, 1000] (got {})", self.voltage_limit_v),
+                format!(
+                    "must be within (0, 1000] (got {})",
+                    params::number(self.voltage_limit_v)
+                ),
             ));
         }
         require_in_range(

@@ -60,17 +60,17 @@ fn bad_values_name_their_keys() {
         (
             "robot: {pendulum_inertia_kg_m2: 0.0}",
             "plant_sim.robot.pendulum_inertia_kg_m2",
-            "must be within [0.000000001, 1000] (got 0)",
+            "must be within [1e-9, 1000] (got 0)",
         ),
         (
             "integration_step_s: 0.02",
             "plant_sim.integration_step_s",
-            "must be within [0.000001, 0.01] (got 0.02)",
+            "must be within [1e-6, 0.01] (got 0.02)",
         ),
         (
             "integration_step_s: 0",
             "plant_sim.integration_step_s",
-            "must be within [0.000001, 0.01] (got 0)",
+            "must be within [1e-6, 0.01] (got 0)",
         ),
         (
             "viscous_friction_n_s_per_m: -0.1",
@@ -86,12 +86,12 @@ fn bad_values_name_their_keys() {
         (
             "integration_step_s: 1.0e-9",
             "plant_sim.integration_step_s",
-            "must be within [0.000001, 0.01] (got 0.000000001)",
+            "must be within [1e-6, 0.01] (got 1e-9)",
         ),
         (
             "initial_state: {tilt_rad: 1.0e308}",
             "plant_sim.initial_state.tilt_rad",
-            "must be within (−π, π] = (-3.141592653589793, 3.141592653589793] (got 100000000",
+            "must be within (−π, π] = (-3.141592653589793, 3.141592653589793] (got 1e308)",
         ),
         (
             "initial_state: {tilt_rad: -3.141592653589793}",
