@@ -43,6 +43,10 @@ pub const SCENARIOS: &[BuiltinFile] = &[
 /// The hardware bridge's parameters with their defaults.
 pub const HW_BRIDGE: BuiltinFile = builtin!("hw_bridge", "hw_bridge.yaml");
 
+/// The uncertainty of `balancebot montecarlo` and `robustness` (a mapping of parameter-file
+/// keys to distributions, not a parameter file).
+pub const UNCERTAINTY: BuiltinFile = builtin!("default", "uncertainty/default.yaml");
+
 /// The preset the controller node starts from (the Table-1 plant's, `nonlinear-12v`).
 pub const NODE_PRESET: BuiltinFile = PRESETS[1];
 

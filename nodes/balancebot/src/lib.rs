@@ -16,6 +16,7 @@ pub mod paper;
 pub mod plot;
 pub mod replay;
 pub mod report;
+pub mod robustness;
 pub mod runner;
 pub mod scenario;
 pub mod setup;

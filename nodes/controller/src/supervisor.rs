@@ -73,6 +73,21 @@ impl Supervisor {
         SwitchingController::new(config, model, bumpless_time_constant_s).map(Supervisor::new)
     }
 
+    /// Back to the state [`Self::new`] leaves it in, keeping the built law
+    /// ([`SwitchingController::restart`]): the safety latch released, no cutoff, counters and
+    /// log lines cleared. A run started from here is the run of a freshly built supervisor
+    /// (tested for every built-in controller by the robustness lab against fresh runs).
+    pub fn restart(&mut self) {
+        self.switching.restart();
+        self.gate = SafetyGate::new(self.switching.config().safety);
+        self.cut_off = None;
+        self.cutoff_reason.clear();
+        self.last_output = ControlOutput::default();
+        self.rejected_inputs = 0;
+        self.last_rejection.clear();
+        self.log_lines.clear();
+    }
+
     pub fn switching(&self) -> &SwitchingController {
         &self.switching
     }

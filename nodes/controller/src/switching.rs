@@ -185,6 +185,17 @@ impl SwitchingController {
         self.transfer_armed = true;
     }
 
+    /// Back to the state [`Self::new`] leaves it in, keeping the built law: the law reset
+    /// ([`Controller::reset`], which forgets all internal state), no transfer armed or in
+    /// progress, no last output. A batch of runs builds a controller once (an FLC's lookup
+    /// surface takes milliseconds) and starts every run from here.
+    pub fn restart(&mut self) {
+        self.active.reset();
+        self.transfer_armed = false;
+        self.transfer = None;
+        self.last_output = ControlOutput::default();
+    }
+
     /// One control period.
     pub fn update(&mut self, state: &State, period_s: f64) -> ControlOutput {
         let raw = self.active.update(state, period_s);

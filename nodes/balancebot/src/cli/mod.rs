@@ -8,12 +8,18 @@ mod analyze;
 mod bag;
 mod compare;
 mod flc_surface;
+mod lab_args;
 mod margins;
+mod merge;
 mod metrics;
 mod model;
+mod montecarlo;
 mod replay;
+mod roa;
+mod robustness;
 mod run;
 mod sim;
+mod sweep;
 
 use crate::setup::Choices;
 use clap::builder::PossibleValuesParser;
@@ -71,6 +77,25 @@ enum Command {
     /// and PNG). Over DDS it needs the node binaries beside this one:
     /// `cargo build --release --workspace`.
     Compare(compare::Args),
+    /// A grid over parameter-file keys (--vary KEY=START:STOP:COUNT, e.g.
+    /// disturbance.amplitude=0:10:41), in-process for each controller: every run's metrics and
+    /// survival to results.jsonl and results.csv, a summary, plots (metric against value; heat
+    /// maps for two keys). On every core; --shard I/N runs a slice, --resume continues.
+    Sweep(sweep::Args),
+    /// Runs under uncertainty: each sample draws the robot, sensor, delay and push from an
+    /// uncertainty file (default config/uncertainty/default.yaml); survival with its 95 % Wilson
+    /// interval, median/p5/p95 of each metric, CDF plots, and the worst runs with the command
+    /// that replays each (`sim --run-of`).
+    Montecarlo(montecarlo::Args),
+    /// Regions of attraction: the largest initial tilt (bisection, and a tilt × tilt-rate grid)
+    /// and the largest push (bisection, and an amplitude × duration grid) each controller
+    /// survives; maps, overlays and a table.
+    Roa(roa::Args),
+    /// One report folder with a push sweep, a Monte Carlo and the regions of attraction of the
+    /// controllers (report.md, CSV, SVG and PNG plots), each number with its command.
+    Robustness(robustness::Args),
+    /// Join the results files of a job's shards (--shard I/N) into the single-machine result.
+    Merge(merge::Args),
     /// Response metrics of θ(t), x(t) and V(t) recorded in rosbag2 bags (folders or .mcap files,
     /// written by balancebot or by `ros2 bag record`).
     Analyze(analyze::Args),
@@ -187,6 +212,11 @@ fn dispatch(command: Command) -> Result<(), Error> {
         Command::Run(args) => run::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Compare(args) => compare::run(args),
+        Command::Sweep(args) => sweep::run(args),
+        Command::Montecarlo(args) => montecarlo::run(args),
+        Command::Roa(args) => roa::run(args),
+        Command::Robustness(args) => robustness::run(args),
+        Command::Merge(args) => merge::run(args),
         Command::Analyze(args) => analyze::run(args),
         Command::Bag(args) => bag::run(args),
         Command::Metrics(args) => metrics::run(args),
