@@ -288,6 +288,16 @@ impl ParameterSet {
                     "node '{node}' must hold exactly one key, `ros__parameters`"
                 )));
             };
+            // (found by fuzzing: a scalar here became a parameter with an empty name)
+            let params = match params {
+                Value::Mapping(_) => params,
+                Value::Null => Value::Mapping(Mapping::new()),
+                _ => {
+                    return Err(fail(format!(
+                        "node '{node}': `ros__parameters` must map parameter names to values"
+                    )));
+                }
+            };
             let mut flat = Vec::new();
             flatten("", params, &mut flat).map_err(|(key, problem)| {
                 fail(format!("parameter '{}': {problem}", qualified(&node, &key)))

@@ -347,3 +347,22 @@ fn a_value_and_a_group_of_one_name() {
         b"/**:\n  ros__parameters:\n    a: 1\ncontroller:\n  ros__parameters:\n    a.b: 2\n",
     );
 }
+
+/// Found by `cargo fuzz run params_load` (fuzz/regressions/params_load/dump-with-empty-key): a
+/// scalar where the parameters belong (`ros__parameters: in`) became a parameter with an empty
+/// name, whose dump no longer loaded.
+#[test]
+fn ros_parameters_must_be_a_mapping() {
+    for body in ["in", "3", "[1, 2]"] {
+        let error = load_error(&format!("plant_sim:\n  ros__parameters: {body}\n"));
+        assert!(
+            error
+                .contains("node 'plant_sim': `ros__parameters` must map parameter names to values"),
+            "{body}: {error}"
+        );
+    }
+    let mut set = ParameterSet::new();
+    set.load_str("plant_sim:\n  ros__parameters:\n", "empty.yaml")
+        .unwrap();
+    assert!(set.keys("plant_sim").is_empty());
+}

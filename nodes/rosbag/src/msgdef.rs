@@ -233,6 +233,13 @@ impl Schema {
                 _ => raw_types.push(parse_type(&name, &lines)?),
             }
         }
+        if raw_types.is_empty() {
+            // (found by fuzzing: a channel without a schema has the type name "", and a schema
+            // of no types made every reader index past its end)
+            return Err(SchemaError(format!(
+                "no message definition (type `{root_name}`)"
+            )));
+        }
         resolve(raw_types)
     }
 

@@ -613,3 +613,20 @@ fn zero_length_arrays_are_refused() {
     let error = rosbag::msgdef::Schema::parse("a/msg/B", "uint8[0] nothing\n").unwrap_err();
     assert!(error.to_string().contains("bad array type"), "{error}");
 }
+
+/// Found by `cargo fuzz run mcap_read` and `bag_recover` (fuzz/regressions/*/schema-of-no-types):
+/// a channel without a schema gets the type name "", and `Schema::parse("", "")` gave a schema
+/// of no types, past whose end decoding and hashing indexed (a panic).
+#[test]
+fn a_schema_of_no_types_is_an_error() {
+    for (name, text) in [("", ""), ("", "\n\n"), ("", "   ")] {
+        let error = rosbag::msgdef::Schema::parse(name, text).unwrap_err();
+        assert!(
+            error.to_string().contains("no message definition"),
+            "{error}"
+        );
+    }
+    // an empty text of a named type is a type without fields, as before
+    let schema = rosbag::msgdef::Schema::parse("std_msgs/msg/Empty", "").unwrap();
+    assert!(schema.root_type().fields.is_empty());
+}
