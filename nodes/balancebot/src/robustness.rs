@@ -893,7 +893,7 @@ pub fn roa(
             name: width_key.into(),
             start: options.push_durations.0,
             stop: options.push_durations.1,
-            count: n.min(11),
+            count: n.min(10),
             log: false,
         };
         let job = Job::sweep(
@@ -988,9 +988,12 @@ pub fn roa(
                 .disturbance
                 .as_ref()
                 .and_then(|d| d.duration_s);
-            if let Some(j) =
-                nominal_width.and_then(|w| widths.iter().position(|&x| (x - w).abs() < 1e-12))
-            {
+            // the column of the scenario's own push duration (the nearest one)
+            let nearest = nominal_width.and_then(|w| {
+                (0..widths.len())
+                    .min_by(|&a, &b| (widths[a] - w).abs().total_cmp(&(widths[b] - w).abs()))
+            });
+            if let Some(j) = nearest {
                 let col: Vec<bool> = (0..na).map(|i| pcells[i][j].1).collect();
                 grid_push = roa::grid_edge(&amps, &col);
             }
@@ -1075,4 +1078,81 @@ pub fn roa(
 /// Which shard of a job, from `--shard`.
 pub fn shard(text: Option<&str>) -> Result<Option<Shard>, String> {
     text.map(Shard::parse).transpose()
+}
+
+/// Run `index` of a results file, replayed as `balancebot sim` shows a run: the setup it ran
+/// with (the nominal configuration plus the run's values), the run (trajectory and the metrics
+/// `sim` computes), and its stored record, which the replay is checked against.
+pub fn replay_as_sim(
+    jsonl: &Path,
+    index: u64,
+) -> Result<(crate::setup::Setup, crate::scenario::Run, Record), String> {
+    let (header, record, outcome, rows) = replay(jsonl, index)?;
+    let stored = (
+        record.survived,
+        record.fell_at_s,
+        record.rows,
+        record.metrics,
+    );
+    let again = (
+        outcome.survived,
+        outcome.fell_at_s,
+        outcome.rows,
+        outcome.metrics,
+    );
+    if stored != again {
+        return Err(format!(
+            "{}: run {index} replays differently from its record (another build of balancebot?)",
+            jsonl.display()
+        ));
+    }
+    let configurator = configurator_of(&header)?;
+    let spec = header.job.run(index)?;
+    let mut parameters = configurator.base().clone();
+    for o in &spec.overrides {
+        parameters
+            .set_override(&o.node, &o.key, &o.value_text())
+            .map_err(|e| e.to_string())?;
+    }
+    let config = configurator.configure(&spec.overrides)?;
+    let run_section: crate::setup::RunConfig = parameters
+        .read(crate::setup::RUN_NODE, "")
+        .map_err(|e| e.to_string())?;
+    let strategy = controller::Strategy::parse(&spec.controller)
+        .ok_or_else(|| format!("unknown controller '{}'", spec.controller))?;
+    let mut controller_config = config.controller.clone();
+    controller_config.strategy = strategy;
+    let setup = crate::setup::Setup {
+        preset: format!("run {index} of {}", jsonl.display()),
+        scenario: format!("run {index} of {}", jsonl.display()),
+        parameters,
+        plant: config.plant,
+        controller: controller_config,
+        disturbance: config.disturbance.clone(),
+        run: run_section,
+    };
+    let (_, onset_s) = lab::batch::disturbance(&config)?;
+    let trajectory = plant_sim::trajectory::Trajectory {
+        samples: rows
+            .iter()
+            .map(|r| plant_sim::trajectory::Sample {
+                time_s: r.time_s,
+                state: r.state,
+                commanded_voltage_v: r.commanded_voltage_v,
+                applied_voltage_v: r.applied_voltage_v,
+                disturbance: r.disturbance,
+                controller_saturated: r.controller_saturated,
+                plant_saturated: r.plant_saturated,
+                rejected_non_finite_input: r.rejected_non_finite_input,
+            })
+            .collect(),
+    };
+    let metrics = crate::scenario::measure(&trajectory, onset_s, config.plant.voltage_limit());
+    let run = crate::scenario::Run {
+        strategy: Some(strategy),
+        trajectory,
+        disturbance_onset_s: onset_s,
+        metrics,
+    };
+    Ok((setup, run, record))
 }

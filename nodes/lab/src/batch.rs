@@ -393,6 +393,8 @@ struct Active {
     sensor: Sensor,
     delay: Delay,
     k: usize,
+    /// The input of the last row (what the plant gets over its interval).
+    last_input: PlantInput,
     tilt: Vec<f64>,
     position: Vec<f64>,
     voltage: Vec<f64>,
@@ -459,10 +461,22 @@ impl Active {
             });
         }
         self.k += 1;
+        self.last_input = applied;
         if last || fell {
             Step::Done { fell }
         } else {
             Step::Continue(applied)
+        }
+    }
+
+    /// What the plant applied over the last row's interval (the scalar path's simulator).
+    fn applied(&mut self, voltage_v: f64, saturated: bool) {
+        if let Some(v) = self.voltage.last_mut() {
+            *v = voltage_v;
+        }
+        if let Some(row) = self.rows.as_mut().and_then(|r| r.last_mut()) {
+            row.applied_voltage_v = voltage_v;
+            row.plant_saturated = saturated;
         }
     }
 
@@ -547,6 +561,7 @@ fn activate(
         sensor: Sensor::new(run.config.lab.sensor, run.sample),
         delay: Delay::new(delay_periods),
         k: 0,
+        last_input: PlantInput::default(),
         tilt: Vec::with_capacity(periods + 1),
         position: Vec::with_capacity(periods + 1),
         voltage: Vec::with_capacity(periods + 1),
@@ -758,9 +773,18 @@ pub fn run_scalar(
     let fell = loop {
         match active.step(simulator.state()) {
             Step::Continue(input) => {
-                simulator.advance(input, active.period_s);
+                let report = simulator.advance(input, active.period_s);
+                // the simulator's input delay decides what reached the motor
+                active.applied(report.applied_voltage_v, report.saturated);
             }
-            Step::Done { fell } => break fell,
+            Step::Done { fell } => {
+                if fell && active.k <= active.periods {
+                    // the fall's row: what the (delaying) plant would apply over its interval
+                    let report = simulator.advance(active.last_input, active.period_s);
+                    active.applied(report.applied_voltage_v, report.saturated);
+                }
+                break fell;
+            }
         }
     };
     let outcome = active.outcome(fell);

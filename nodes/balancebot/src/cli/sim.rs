@@ -37,9 +37,17 @@ pub struct Args {
     /// DIR with `-pd`, `-lqr`, … appended.
     #[arg(long, value_name = "DIR")]
     bag: Option<PathBuf>,
+    /// Replay one run of a `montecarlo` or `sweep` results file exactly, as the batch ran it
+    /// (its robot, sensor, delay and push; the controller designed on the nominal plant); the
+    /// job's configuration comes from the file, so give no other configuration.
+    #[arg(long, value_name = "RESULTS.jsonl:INDEX", conflicts_with_all = ["input_csv", "bag"])]
+    run_of: Option<String>,
 }
 
 pub fn run(args: Args) -> Result<(), Error> {
+    if let Some(text) = &args.run_of {
+        return run_of(&args, text);
+    }
     let open_loop = args.controller == "open-loop";
     let mut choices = args.config.choices();
     // System identification applies the input table and nothing else: the default scenario's
@@ -102,5 +110,48 @@ pub fn run(args: Args) -> Result<(), Error> {
             eprintln!("balancebot sim: {note}");
         }
     }
+    Ok(())
+}
+
+/// `sim --run-of RESULTS.jsonl:INDEX`.
+fn run_of(args: &Args, text: &str) -> Result<(), Error> {
+    let c = &args.config;
+    if c.plant.is_some()
+        || c.preset.is_some()
+        || c.scenario.is_some()
+        || !c.params_files.is_empty()
+        || !c.params.is_empty()
+    {
+        return Err(format!(
+            "--run-of {text}: the run's configuration comes from the results file; give no --plant, --preset, --scenario, --params-file or --param"
+        ));
+    }
+    let (file, index) = crate::robustness::parse_run_of(text)?;
+    let (setup, run, record) = crate::robustness::replay_as_sim(&file, index)?;
+    if let Some(path) = &args.output_csv {
+        std::fs::write(path, run.trajectory.to_csv())
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    let values: Vec<String> = record
+        .values
+        .iter()
+        .map(|(k, v)| format!("{k}:={v}"))
+        .collect();
+    eprintln!(
+        "balancebot sim: run {index} of {} ({}): {}{}; values {}",
+        file.display(),
+        record.controller,
+        if record.survived {
+            "survived"
+        } else {
+            "failed"
+        },
+        record
+            .fell_at_s
+            .map(|t| format!(", fell at {t} s (the run ends there)"))
+            .unwrap_or_default(),
+        values.join(" ")
+    );
+    print!("{}", report::render(&setup, &[run], args.format)?);
     Ok(())
 }
