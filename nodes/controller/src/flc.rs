@@ -82,6 +82,7 @@ use params::{ParamError, Validate};
 use plant_sim::State;
 use serde::Deserialize;
 use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
 
 /// Largest lookup-surface grid per axis (2001² values = 32 MB).
 pub const MAX_TABLE_SIZE: usize = 2001;
@@ -520,12 +521,63 @@ impl FuzzySystem {
 struct LookupSurface {
     size: usize,
     cells_per_unit: f64,
-    /// Row-major, row = d̂ index.
-    values: Vec<f64>,
+    /// Row-major, row = d̂ index; shared by every controller with the same sets and rules.
+    values: Arc<[f64]>,
 }
 
+/// What a lookup surface depends on: the sets and rules on the normalised universe (not the
+/// scalings, which act outside it), and the grid.
+#[derive(Clone, Debug, PartialEq)]
+struct SurfaceKey {
+    error: Vec<Trapezoid>,
+    d_error: Vec<Trapezoid>,
+    output: Vec<Trapezoid>,
+    rules: Vec<usize>,
+    size: usize,
+}
+
+/// The surfaces built last: building one costs ~15 ms at 201 × 201, and a tuner or a batch
+/// builds many controllers that differ in their scalings only.
+static SURFACES: Mutex<Vec<(SurfaceKey, Arc<[f64]>)>> = Mutex::new(Vec::new());
+
+/// Surfaces kept in [`SURFACES`].
+const CACHED_SURFACES: usize = 4;
+
 impl LookupSurface {
+    /// The surface of `system`, from the cache when the same sets and rules were built lately
+    /// (the same values bit for bit: the build is deterministic).
     fn new(system: &FuzzySystem, size: usize) -> LookupSurface {
+        let key = SurfaceKey {
+            error: system.error.clone(),
+            d_error: system.d_error.clone(),
+            output: system.output.clone(),
+            rules: system.rules.clone(),
+            size,
+        };
+        let cached = {
+            let cache = SURFACES.lock().unwrap_or_else(|p| p.into_inner());
+            cache
+                .iter()
+                .find(|(k, _)| *k == key)
+                .map(|(_, v)| Arc::clone(v))
+        };
+        let values = cached.unwrap_or_else(|| {
+            let values: Arc<[f64]> = Self::build(system, size).into();
+            let mut cache = SURFACES.lock().unwrap_or_else(|p| p.into_inner());
+            if cache.len() >= CACHED_SURFACES {
+                cache.remove(0);
+            }
+            cache.push((key, Arc::clone(&values)));
+            values
+        });
+        LookupSurface {
+            size,
+            cells_per_unit: (size - 1) as f64 / 2.0,
+            values,
+        }
+    }
+
+    fn build(system: &FuzzySystem, size: usize) -> Vec<f64> {
         let mut scratch = Scratch::default();
         let step = 2.0 / (size - 1) as f64;
         let grid = |k: usize| {
@@ -541,11 +593,7 @@ impl LookupSurface {
                 values.push(system.evaluate(grid(i), grid(j), &mut scratch));
             }
         }
-        LookupSurface {
-            size,
-            cells_per_unit: (size - 1) as f64 / 2.0,
-            values,
-        }
+        values
     }
 
     #[inline]
