@@ -17,7 +17,7 @@ plant_sim.robot.motor_torque_constant_n_m_per_a: {distribution: uniform, min: 0.
 plant_sim.robot.back_emf_constant_v_s_per_rad: {distribution: uniform, min: 0.85, max: 1.15, relative: true}    # Ke ±15 %
 plant_sim.robot.armature_resistance_ohm: {distribution: uniform, min: 0.8, max: 1.2, relative: true} # Ra ±20 % (winding temperature)
 plant_sim.viscous_friction_n_s_per_m: {distribution: uniform, min: 0.0, max: 0.5}                    # b, N·s/m (none in Table 1)
-plant_sim.voltage_limit_v: {distribution: uniform, min: 0.85, max: 1.0, relative: true}              # a sagging battery: 10.2–12 V
+controller.voltage_limit_v: {distribution: uniform, min: 0.85, max: 1.0, relative: true}             # what the driver delivers (a sagging battery), as the controller clips it: 10.2–12 V
 
 # The IMU and the loop
 lab.sensor.tilt_bias_rad: {distribution: normal, mean: 0.0, std: 0.003, min: -0.01, max: 0.01}      # mounting / accelerometer offset, σ 0.17°

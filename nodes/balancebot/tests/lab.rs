@@ -167,10 +167,10 @@ fn every_controller_in_a_batch_equals_sim() {
             ],
         ),
         (
-            "2 ms delay, 9.5 V battery, 4 N push",
+            "2 ms delay, a 9.5 V controller limit, 4 N push",
             vec![
                 o("plant_sim.input_delay_s", 0.002),
-                o("plant_sim.voltage_limit_v", 9.5),
+                o("controller.voltage_limit_v", 9.5),
                 o("disturbance.amplitude", 4.0),
             ],
         ),

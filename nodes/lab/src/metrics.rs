@@ -95,29 +95,44 @@ pub fn response(values: &[f64], period_s: f64, onset_s: f64) -> Option<Response>
     let band = SETTLING_FRACTION * peak_magnitude;
     let last_t = time(values.len() - 1, period_s);
     let window_start = last_t - STEADY_STATE_WINDOW_S;
-    let mut last_outside: Option<(usize, f64)> = None;
-    let mut reaching_low: Option<f64> = None;
-    let mut reaching_high: Option<f64> = None;
+    // The second pass of balancebot::metrics, by the shortest way to the same samples: the
+    // last sample outside the band (from the end), the first reaching each rise level (from
+    // the start), and the final window (its own samples, in order).
+    let last_outside: Option<(usize, f64)> = analysed
+        .iter()
+        .rposition(|&v| (v - 0.0).abs() > band)
+        .map(|j| (j, time(first + j, period_s)));
+    let reaching = |fraction: f64| {
+        analysed
+            .iter()
+            .position(|&v| peak_side * (v - 0.0) >= fraction * peak_magnitude)
+            .map(|j| time(first + j, period_s))
+    };
+    let reaching_low = reaching(RISE_LOW);
+    let reaching_high = reaching(RISE_HIGH);
+    // times increase, so the window's first sample is a partition point
+    let (mut lo, mut hi) = (0, analysed.len());
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if time(first + mid, period_s) >= window_start {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    let window_first = (lo < analysed.len()).then_some(lo);
     let mut window: Option<(f64, f64, f64, f64, f64)> = None;
-    for (j, &value) in analysed.iter().enumerate() {
-        let t = time(first + j, period_s);
-        let e = value - 0.0;
-        if e.abs() > band {
-            last_outside = Some((j, t));
-        }
-        if reaching_low.is_none() && peak_side * e >= RISE_LOW * peak_magnitude {
-            reaching_low = Some(t);
-        }
-        if reaching_high.is_none() && peak_side * e >= RISE_HIGH * peak_magnitude {
-            reaching_high = Some(t);
-        }
-        match &mut window {
-            None if t >= window_start => window = Some((t, e, t, e, -0.0)),
-            None => {}
-            Some((_, _, previous_t, previous_e, sum)) => {
-                *sum += 0.5 * (e + *previous_e) * (t - *previous_t);
-                *previous_t = t;
-                *previous_e = e;
+    if let Some(j0) = window_first {
+        for (j, &value) in analysed.iter().enumerate().skip(j0) {
+            let t = time(first + j, period_s);
+            let e = value - 0.0;
+            match &mut window {
+                None => window = Some((t, e, t, e, -0.0)),
+                Some((_, _, previous_t, previous_e, sum)) => {
+                    *sum += 0.5 * (e + *previous_e) * (t - *previous_t);
+                    *previous_t = t;
+                    *previous_e = e;
+                }
             }
         }
     }
