@@ -20,3 +20,4 @@ pub mod robustness;
 pub mod runner;
 pub mod scenario;
 pub mod setup;
+pub mod tune;

@@ -20,6 +20,7 @@ mod robustness;
 mod run;
 mod sim;
 mod sweep;
+mod tune;
 
 use crate::setup::Choices;
 use clap::builder::PossibleValuesParser;
@@ -60,6 +61,12 @@ enum Command {
     /// PD, LQR and SMC as linear laws, FLC through its local slope around zero, MPC through
     /// its unconstrained law.
     Margins(margins::Args),
+    /// Tune controllers with one derivative-free optimiser (CMA-ES) for all: each one's own
+    /// parameters, the same cost (--cost itae|iae|ise|FILE over --scenario S[:W]…, or its mean
+    /// over --robust N Monte Carlo draws) and constraints (never falls, no saturation, stable on
+    /// the linearisation, a minimum delay margin); writes a preset that sim/run/compare
+    /// --preset take, a convergence plot and a report. Seeded; SIGINT keeps the best so far.
+    Tune(tune::Args),
     /// Run a scenario in-process (lockstep, deterministic) and print the metric table.
     Sim(sim::Args),
     /// Run a scenario over DDS with the node processes (plant_sim or hw_bridge, controller,
@@ -208,6 +215,7 @@ fn dispatch(command: Command) -> Result<(), Error> {
     match command {
         Command::Model(args) => model::run(args),
         Command::Margins(args) => margins::run(args),
+        Command::Tune(args) => tune::run(args),
         Command::Sim(args) => sim::run(args),
         Command::Run(args) => run::run(args),
         Command::Replay(args) => replay::run(args),
