@@ -100,7 +100,10 @@ pub fn execute(
                 setup.run.duration_s,
             )
         }
-        (None, Some(inputs)) => runner::run_open_loop(&mut simulator, inputs, disturbance.as_ref()),
+        (None, Some(inputs)) => {
+            crate::setup::check_input_table(setup, inputs, "the input table")?;
+            runner::run_open_loop(&mut simulator, inputs, disturbance.as_ref())
+        }
         (None, None) => return Err("an open-loop run needs an input table".into()),
     };
     let metrics = measure(&trajectory, onset_s, setup.plant.voltage_limit());

@@ -45,10 +45,141 @@ pub struct RunConfig {
     pub tuning: std::collections::BTreeMap<String, String>,
 }
 
+/// Longest simulated run, s (11.6 days): with [`MAX_CONTROL_PERIODS`] and
+/// [`MAX_INTEGRATION_STEPS`] it bounds the time a run takes.
+pub const MAX_DURATION_S: f64 = 1e6;
+
+/// Most control periods in one run: 10⁵ s at 1 kHz, about 1.5 minutes in-process (1000 s took
+/// 0.86 s: `/usr/bin/time balancebot sim --controller lqr -p balancebot.duration_s:=1000`).
+pub const MAX_CONTROL_PERIODS: f64 = 1e8;
+
+/// Most RK4 steps of the plant in one run: 10⁵ s at the default 1 ms step, about a minute of
+/// computing (an open-loop table of 5·10⁸ steps took 258 s).
+pub const MAX_INTEGRATION_STEPS: f64 = 1e8;
+
 impl Validate for RunConfig {
     fn validate(&self) -> Result<(), ParamError> {
-        params::require_positive("duration_s", self.duration_s)
+        params::require_finite("duration_s", self.duration_s)?;
+        if !(self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
+            return Err(ParamError::new(
+                "duration_s",
+                format!(
+                    "must be within (0, {}] s (got {})",
+                    params::number(MAX_DURATION_S),
+                    params::number(self.duration_s)
+                ),
+            ));
+        }
+        Ok(())
     }
+}
+
+/// The checks that span sections: a control period no shorter than the plant's smallest
+/// integration step, a run of at most [`MAX_CONTROL_PERIODS`] periods and
+/// [`MAX_INTEGRATION_STEPS`] RK4 steps, and a controller limit that agrees with the motor's
+/// when the plant clips it. Errors name the key, its value and the allowed range.
+fn check_across_sections(
+    set: &ParameterSet,
+    plant: &PlantConfig,
+    controller: &ControllerConfig,
+    run: &RunConfig,
+) -> Result<(), ConfigError> {
+    use params::number;
+    use plant_sim::params::MIN_INTEGRATION_STEP_S;
+    let period = controller.control_period_s;
+    if period < MIN_INTEGRATION_STEP_S {
+        return Err(set.refuse(
+            CONTROLLER_NODE,
+            "control_period_s",
+            &format!(
+                "must be ≥ {} s, the plant's smallest integration step (got {})",
+                number(MIN_INTEGRATION_STEP_S),
+                number(period)
+            ),
+        ));
+    }
+    let periods = (run.duration_s / period).round();
+    if periods > MAX_CONTROL_PERIODS {
+        return Err(set.refuse(
+            RUN_NODE,
+            "duration_s",
+            &format!(
+                "{} s at controller.control_period_s = {} s is {} control periods; at most {} are run (duration_s within (0, {}] s at this period)",
+                number(run.duration_s),
+                number(period),
+                number(periods),
+                number(MAX_CONTROL_PERIODS),
+                number(rounded(MAX_CONTROL_PERIODS * period))
+            ),
+        ));
+    }
+    let step = plant.integration_step_s;
+    let steps = periods * (period / step - 1e-9).ceil().max(1.0);
+    if steps > MAX_INTEGRATION_STEPS {
+        return Err(set.refuse(
+            RUN_NODE,
+            "duration_s",
+            &format!(
+                "{} s at plant_sim.integration_step_s = {} s is {} integration steps; at most {} are run (duration_s within (0, {}] s at this step)",
+                number(run.duration_s),
+                number(step),
+                number(steps),
+                number(MAX_INTEGRATION_STEPS),
+                number(rounded(MAX_INTEGRATION_STEPS * step.min(period)))
+            ),
+        ));
+    }
+    if let Some(motor_v) = plant.voltage_limit() {
+        let limit = controller.voltage_limit_v;
+        if !(limit > 0.0 && limit <= motor_v) {
+            return Err(set.refuse(
+                CONTROLLER_NODE,
+                "voltage_limit_v",
+                &format!(
+                    "must be within (0, {}] V, the motor's limit (plant_sim.voltage_limit_v with voltage_saturation on; 0 would mean no limit) (got {})",
+                    number(motor_v),
+                    number(limit)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `x` to ten significant digits, so that a product such as 10⁸ · 10⁻⁵ shows as 1000.
+fn rounded(x: f64) -> f64 {
+    format!("{x:.9e}").parse().unwrap_or(x)
+}
+
+/// Checks an open-loop input table against the run limits: at most [`MAX_DURATION_S`] long and
+/// [`MAX_INTEGRATION_STEPS`] RK4 steps of `setup`'s plant. `origin` names the table.
+pub fn check_input_table(setup: &Setup, rows: &[(f64, f64)], origin: &str) -> Result<(), String> {
+    use params::number;
+    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+        return Ok(());
+    };
+    let span = last.0 - first.0;
+    if span > MAX_DURATION_S {
+        return Err(format!(
+            "{origin}: `t` spans {} s; at most {} s are run",
+            number(span),
+            number(MAX_DURATION_S)
+        ));
+    }
+    let step = setup.plant.integration_step_s;
+    let steps: f64 = rows
+        .windows(2)
+        .map(|w| ((w[1].0 - w[0].0) / step - 1e-9).ceil().max(1.0))
+        .sum();
+    if steps > MAX_INTEGRATION_STEPS {
+        return Err(format!(
+            "{origin}: the table is {} integration steps of plant_sim.integration_step_s = {} s; at most {} are run",
+            number(steps),
+            number(step),
+            number(MAX_INTEGRATION_STEPS)
+        ));
+    }
+    Ok(())
 }
 
 /// Everything a run needs, parsed and validated.
@@ -151,6 +282,7 @@ pub fn load(choices: &Choices) -> Result<Setup, ConfigError> {
         None
     };
     let run: RunConfig = set.read(RUN_NODE, "")?;
+    check_across_sections(&set, &plant, &controller, &run)?;
     Ok(Setup {
         preset,
         scenario,

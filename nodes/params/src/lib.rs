@@ -454,6 +454,13 @@ impl ParameterSet {
         Ok(())
     }
 
+    /// A one-line error about `node`'s `key` (relative to the node), naming the file that set
+    /// it (or, if none did, the files loaded), as [`Self::read`]'s errors do: for checks that
+    /// span sections, such as a run's length against its control period.
+    pub fn refuse(&self, node: &str, key: &str, problem: &str) -> ConfigError {
+        self.error_at(node, key, problem, &self.merged(node))
+    }
+
     /// The dotted keys set for `node` (wildcard section and its own), sorted.
     pub fn keys(&self, node: &str) -> Vec<String> {
         self.merged(node).into_keys().collect()
