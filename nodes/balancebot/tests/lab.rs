@@ -367,7 +367,7 @@ fn sigint_keeps_a_valid_file_and_resume_finishes_it() {
         "--threads",
         "2",
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_balancebot"))
+    let child = Command::new(env!("CARGO_BIN_EXE_balancebot"))
         .args(args)
         .args(["--out", s(&stopped)])
         .stderr(std::process::Stdio::piped())

@@ -235,6 +235,7 @@ fn a_delay_just_under_the_margin_stays_up_and_just_over_it_falls() {
 
 mod random_loops {
     use super::*;
+    use controller::Strategy;
     use proptest::prelude::*;
 
     proptest! {
