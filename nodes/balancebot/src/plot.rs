@@ -188,21 +188,24 @@ where
     let mut plot = builder
         .build_cartesian_2d(t_start..t_end, y0..y1)
         .map_err(fail)?;
-    let y_decimals = decimals(y1 - y0);
-    let y_format = move |v: &f64| {
-        let text = format!("{:.*}", y_decimals, v + 0.0);
-        // no "-0.000"
-        if text
-            .trim_start_matches('-')
-            .chars()
-            .all(|c| c == '0' || c == '.')
-        {
-            text.trim_start_matches('-').to_string()
-        } else {
-            text
+    // as many decimals as the axis' ticks need (a 10 s time axis has none; a push of 0.05 to
+    // 0.5 s, a tilt of 0 to 1 rad have some), and no "-0.000"
+    let tick = |decimals: usize| {
+        move |v: &f64| {
+            let text = format!("{:.*}", decimals, v + 0.0);
+            if text
+                .trim_start_matches('-')
+                .chars()
+                .all(|c| c == '0' || c == '.')
+            {
+                text.trim_start_matches('-').to_string()
+            } else {
+                text
+            }
         }
     };
-    let x_format = |v: &f64| format!("{v:.0}");
+    let y_format = tick(decimals(y1 - y0));
+    let x_format = tick(decimals(t_end - t_start));
     plot.configure_mesh()
         .x_desc(chart.x_label)
         .y_desc(chart.y_label)
