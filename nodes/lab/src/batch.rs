@@ -313,7 +313,8 @@ pub fn unit(rng: &mut Pcg64Mcg) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// Two independent standard normal numbers (Marsaglia's polar method).
+/// Two independent standard normal numbers (Marsaglia's polar method): for draws of a job's
+/// values, where a few per run do not matter.
 pub fn normal_pair(rng: &mut Pcg64Mcg) -> (f64, f64) {
     loop {
         let u = 2.0 * unit(rng) - 1.0;
@@ -322,6 +323,68 @@ pub fn normal_pair(rng: &mut Pcg64Mcg) -> (f64, f64) {
         if s > 0.0 && s < 1.0 {
             let f = (-2.0 * s.ln() / s).sqrt();
             return (u * f, v * f);
+        }
+    }
+}
+
+/// Layers of the ziggurat for the standard normal (Marsaglia and Tsang, 2000): 128 layers of
+/// equal area `V` under `exp(−x²/2)`, the base one holding the tail beyond `R`.
+const ZIGGURAT_R: f64 = 3.442_619_855_899;
+const ZIGGURAT_V: f64 = 9.912_563_035_262_17e-3;
+
+struct Ziggurat {
+    /// `x[i]`: the right edge of layer `i` (`x[0]` the base's equivalent width, `x[128] = 0`).
+    x: [f64; 129],
+    /// `exp(−x[i]²/2)`.
+    f: [f64; 129],
+}
+
+fn ziggurat() -> &'static Ziggurat {
+    static TABLE: std::sync::OnceLock<Ziggurat> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let f = |x: f64| (-0.5 * x * x).exp();
+        let mut x = [0.0; 129];
+        x[0] = ZIGGURAT_V / f(ZIGGURAT_R);
+        x[1] = ZIGGURAT_R;
+        for i in 2..128 {
+            x[i] = (-2.0 * (ZIGGURAT_V / x[i - 1] + f(x[i - 1])).ln()).sqrt();
+        }
+        x[128] = 0.0;
+        let mut fx = [0.0; 129];
+        for i in 0..129 {
+            fx[i] = f(x[i]);
+        }
+        fx[0] = 0.0; // the base layer reaches down to the axis
+        Ziggurat { x, f: fx }
+    })
+}
+
+/// A standard normal number by the ziggurat: one 64-bit draw, a table look-up and a compare
+/// in 98.8 % of the draws (the sensor noise's generator: two per control period per run).
+pub fn normal(rng: &mut Pcg64Mcg) -> f64 {
+    let z = ziggurat();
+    loop {
+        let bits = rng.next_u64();
+        let i = (bits & 127) as usize;
+        let u = 2.0 * ((bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) - 1.0;
+        let x = u * z.x[i];
+        if x.abs() < z.x[i + 1] {
+            return x;
+        }
+        if i == 0 {
+            // the tail beyond R (Marsaglia's method)
+            loop {
+                let a = -(1.0 - unit(rng)).ln() / ZIGGURAT_R;
+                let b = -(1.0 - unit(rng)).ln();
+                if 2.0 * b > a * a {
+                    return (ZIGGURAT_R + a).copysign(u);
+                }
+            }
+        }
+        // the wedge between the layer's rectangle and the curve
+        let y = z.f[i + 1] + unit(rng) * (z.f[i] - z.f[i + 1]);
+        if y < (-0.5 * x * x).exp() {
+            return x;
         }
     }
 }
@@ -347,7 +410,7 @@ impl Sensor {
             return;
         }
         let (a, b) = match &mut self.rng {
-            Some(rng) => normal_pair(rng),
+            Some(rng) => (normal(rng), normal(rng)),
             None => (0.0, 0.0),
         };
         state.tilt_rad += self.config.tilt_bias_rad + self.config.tilt_noise_std_rad * a;
@@ -791,4 +854,33 @@ pub fn run_scalar(
     let rows = active.rows.take().unwrap_or_default();
     pool.give(std::mem::take(&mut active.key), active.supervisor);
     Ok((outcome, rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ziggurat_draws_standard_normal_numbers() {
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        let n = 2_000_000;
+        let (mut sum, mut sq, mut beyond2, mut beyond35) = (0.0, 0.0, 0u32, 0u32);
+        for _ in 0..n {
+            let x = normal(&mut rng);
+            sum += x;
+            sq += x * x;
+            beyond2 += u32::from(x.abs() > 2.0);
+            beyond35 += u32::from(x.abs() > 3.5);
+        }
+        let n = n as f64;
+        let (mean, var) = (sum / n, sq / n - (sum / n).powi(2));
+        assert!(mean.abs() < 3e-3, "mean {mean}");
+        assert!((var - 1.0).abs() < 4e-3, "variance {var}");
+        // P(|X| > 2) = 0.04550, P(|X| > 3.5) = 4.653e-4 (the tail beyond R = 3.44 included)
+        assert!((f64::from(beyond2) / n - 0.04550).abs() < 6e-4, "{beyond2}");
+        assert!(
+            (f64::from(beyond35) / n - 4.653e-4).abs() < 8e-5,
+            "{beyond35}"
+        );
+    }
 }
