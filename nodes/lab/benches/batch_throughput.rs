@@ -32,6 +32,18 @@ fn base_set() -> ParameterSet {
     set
 }
 
+/// This process's CPU time, s (user + system, all threads): on the shared VM, runs per CPU
+/// second is the figure other processes disturb least.
+fn cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -41,6 +53,10 @@ fn main() {
     let mut runs = 400usize;
     let mut repeats = 5usize;
     let mut mc_runs = 2000u64;
+    // `--only lqr`: one controller (for profiling)
+    let mut only: Option<String> = None;
+    // `--profile-batch`: the batch variant alone, for perf
+    let mut profile_batch = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -57,6 +73,8 @@ fn main() {
                     .and_then(|n| n.parse().ok())
                     .expect("--mc-runs N")
             }
+            "--only" => only = args.next(),
+            "--profile-batch" => profile_batch = true,
             _ => {}
         }
     }
@@ -65,7 +83,7 @@ fn main() {
         "paper scenario, nonlinear plant, 10 s at 1 kHz; {runs} runs × {repeats} repeats per figure (median); engine: Monte Carlo of {mc_runs} samples × 1 controller per repeat"
     );
     println!(
-        "| controller | scalar runs/s | batch runs/s (1 thread) | batch / scalar | engine ×1 runs/s | engine ×2 runs/s | ×2 / ×1 |"
+        "| controller | scalar runs/s (per CPU s) | batch runs/s, 1 thread (per CPU s) | batch / scalar (CPU) | engine ×1 runs/s | engine ×2 runs/s | ×2 / ×1 (wall) |"
     );
     println!("|---|---|---|---|---|---|---|");
     let uncertainty = Uncertainty::parse(
@@ -75,12 +93,26 @@ fn main() {
     )
     .expect("uncertainty");
     for name in ["pd", "lqr", "smc", "flc"] {
+        if only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
         let run: Prepared = prepare(&configurator, name, 0, &[]).expect("run");
         let many: Vec<Prepared> = vec![run.clone(); runs];
         let mut pool = Pool::default();
         // warm up (builds the controllers)
         run_batch(&many[..8], &configurator, &mut pool);
         run_scalar(&run, &configurator, &mut pool, false).unwrap();
+        if profile_batch {
+            let t = Instant::now();
+            for chunk in many.chunks(32) {
+                std::hint::black_box(run_batch(chunk, &configurator, &mut pool));
+            }
+            println!(
+                "{name}: batch {:.0} runs/s",
+                runs as f64 / t.elapsed().as_secs_f64()
+            );
+            continue;
+        }
         let job = Job::monte_carlo(
             vec![name.to_string()],
             mc_runs,
@@ -90,17 +122,20 @@ fn main() {
         )
         .unwrap();
         let (mut scalar, mut batch, mut one, mut two) = (vec![], vec![], vec![], vec![]);
+        let (mut scalar_cpu, mut batch_cpu) = (vec![], vec![]);
         for _ in 0..repeats {
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), cpu_s());
             for r in &many {
                 std::hint::black_box(run_scalar(r, &configurator, &mut pool, false).unwrap());
             }
             scalar.push(runs as f64 / t.elapsed().as_secs_f64());
-            let t = Instant::now();
+            scalar_cpu.push(runs as f64 / (cpu_s() - c));
+            let (t, c) = (Instant::now(), cpu_s());
             for chunk in many.chunks(32) {
                 std::hint::black_box(run_batch(chunk, &configurator, &mut pool));
             }
             batch.push(runs as f64 / t.elapsed().as_secs_f64());
+            batch_cpu.push(runs as f64 / (cpu_s() - c));
             for (threads, out) in [(1, &mut one), (2, &mut two)] {
                 let t = Instant::now();
                 let mut n = 0;
@@ -121,9 +156,10 @@ fn main() {
             }
         }
         let (s, b, e1, e2) = (median(scalar), median(batch), median(one), median(two));
+        let (sc, bc) = (median(scalar_cpu), median(batch_cpu));
         println!(
-            "| {name} | {s:.0} | {b:.0} | {:.2}× | {e1:.0} | {e2:.0} | {:.2}× |",
-            b / s,
+            "| {name} | {s:.0} ({sc:.0}) | {b:.0} ({bc:.0}) | {:.2}× | {e1:.0} | {e2:.0} | {:.2}× |",
+            bc / sc,
             e2 / e1
         );
     }
