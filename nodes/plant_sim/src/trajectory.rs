@@ -100,6 +100,23 @@ impl Trajectory {
     }
 }
 
+/// A piece of the input as an error message quotes it: control characters (a stray CR, a NUL)
+/// escaped so that the message stays one line, and cut after 60 characters.
+fn shown(text: &str) -> String {
+    let mut out = String::new();
+    for c in text.chars().take(60) {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    if text.chars().nth(60).is_some() {
+        out.push('…');
+    }
+    out
+}
+
 /// Reads the named columns of a CSV text with a header row (other columns ignored). Every
 /// value must be a finite number; errors name the file, the line and the column.
 pub fn read_csv_columns(text: &str, origin: &str, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
@@ -120,7 +137,7 @@ pub fn read_csv_columns(text: &str, origin: &str, names: &[&str]) -> Result<Vec<
             columns.iter().position(|c| c == name).ok_or_else(|| {
                 format!(
                     "{origin}: header has no column `{name}` (columns: {})",
-                    columns.join(", ")
+                    shown(&columns.join(", "))
                 )
             })
         })
@@ -133,9 +150,12 @@ pub fn read_csv_columns(text: &str, origin: &str, names: &[&str]) -> Result<Vec<
             let text = fields
                 .get(col)
                 .ok_or_else(|| format!("{origin}:{line_no}: missing column `{name}`"))?;
-            let value: f64 = text
-                .parse()
-                .map_err(|_| format!("{origin}:{line_no}: `{name}` is not a number: '{text}'"))?;
+            let value: f64 = text.parse().map_err(|_| {
+                format!(
+                    "{origin}:{line_no}: `{name}` is not a number: '{}'",
+                    shown(text)
+                )
+            })?;
             if !value.is_finite() {
                 return Err(format!(
                     "{origin}:{line_no}: `{name}` must be finite (got {text})"
