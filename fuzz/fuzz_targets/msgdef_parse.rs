@@ -1,0 +1,8 @@
+//! Fuzz target: see `harness::schema_and_message` (nodes/rosbag/tests/fuzz_harness/mod.rs, shared with the
+//! bounded-time cargo test nodes/rosbag/tests/fuzz.rs).
+#![no_main]
+
+#[path = "../../nodes/rosbag/tests/fuzz_harness/mod.rs"]
+mod harness;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::schema_and_message(data));
