@@ -27,11 +27,17 @@ macro_rules! builtin {
 pub const ROBOT: BuiltinFile = builtin!("robot", "robot.yaml");
 
 /// Controller (and plant) presets: `paper` is Table 3 on the paper's eq. 5 plant,
-/// `nonlinear-12v` is tuned for the Table-1 nonlinear plant with a 12 V motor limit.
+/// `nonlinear-12v` is tuned by hand for the Table-1 nonlinear plant with a 12 V motor limit,
+/// `tuned-itae` is `nonlinear-12v` with every controller tuned by `balancebot tune` under the
+/// same ITAE cost (the command that wrote it is at its top).
 pub const PRESETS: &[BuiltinFile] = &[
     builtin!("paper", "presets/paper.yaml"),
     builtin!("nonlinear-12v", "presets/nonlinear-12v.yaml"),
+    builtin!("tuned-itae", "presets/tuned-itae.yaml"),
 ];
+
+/// The preset of `balancebot compare --tuned`.
+pub const TUNED_PRESET: BuiltinFile = PRESETS[2];
 
 /// Scenarios: initial condition, disturbance and duration.
 pub const SCENARIOS: &[BuiltinFile] = &[
@@ -66,6 +72,12 @@ mod tests {
             assert!(file.text.contains("ros__parameters:"), "{}", file.path);
         }
         assert_eq!(NODE_PRESET.name, "nonlinear-12v");
+        assert_eq!(TUNED_PRESET.name, "tuned-itae");
+        assert!(
+            TUNED_PRESET
+                .text
+                .contains("produced by\n#   balancebot tune ")
+        );
         assert_eq!(
             preset("paper").map(|f| f.path),
             Some("config/presets/paper.yaml")

@@ -11,6 +11,12 @@ use std::time::Duration;
 pub struct Args {
     #[command(flatten)]
     config: ConfigArgs,
+    /// Compare the controllers each at its best: the shipped preset `tuned-itae`
+    /// (config/presets/tuned-itae.yaml), every controller tuned by `balancebot tune` with the
+    /// same ITAE cost on the paper scenario and a fixed seed; the command that wrote it is at
+    /// its top and in the report. The same as `--preset tuned-itae`.
+    #[arg(long, conflicts_with_all = ["preset", "plant"])]
+    tuned: bool,
     /// The controllers, in column order (default: every registered one: pd, lqr, smc, flc,
     /// mpc, and any a build adds).
     #[arg(long, value_delimiter = ',', value_parser = strategy_parser(&[]))]
@@ -36,7 +42,10 @@ pub struct Args {
     quiet: bool,
 }
 
-pub fn run(args: Args) -> Result<(), Error> {
+pub fn run(mut args: Args) -> Result<(), Error> {
+    if args.tuned {
+        args.config.preset = Some(balancebot_config::TUNED_PRESET.name.to_string());
+    }
     if !args.in_process {
         crate::interrupt::install().map_err(|e| format!("signal handlers: {e}"))?;
     }

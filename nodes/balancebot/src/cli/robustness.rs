@@ -16,6 +16,10 @@ use std::path::{Path, PathBuf};
 pub struct Args {
     #[command(flatten)]
     config: ConfigArgs,
+    /// The controllers each at its best: the shipped preset `tuned-itae` (the same as
+    /// `--preset tuned-itae`; see `balancebot compare --tuned`).
+    #[arg(long, conflicts_with_all = ["preset", "plant"])]
+    tuned: bool,
     #[command(flatten)]
     batch: BatchArgs,
     /// Monte Carlo samples.
@@ -81,7 +85,10 @@ fn section(
     robustness::finish(&dir.join(sub), &jsonl, &header, command)
 }
 
-pub fn run(args: Args) -> Result<(), Error> {
+pub fn run(mut args: Args) -> Result<(), Error> {
+    if args.tuned {
+        args.config.preset = Some(balancebot_config::TUNED_PRESET.name.to_string());
+    }
     let configurator = robustness::configurator(&args.config.choices())?;
     let controllers = args.batch.controllers(&configurator);
     let roa_options = args.roa.options(controllers.clone(), &args.batch)?;

@@ -59,6 +59,12 @@ fn tuning_section(setup: &Setup, runs: &[Run]) -> String {
         "\n### How the controllers were tuned (preset `{}`)\n\n",
         setup.preset
     );
+    if let Some(command) = crate::tune::preset_command(&setup.preset) {
+        let _ = writeln!(
+            out,
+            "Every controller was tuned by the same optimiser under the same cost, constraints and seed, by the command at the top of the preset (it writes the same file again):\n\n```sh\n{command}\n```\n"
+        );
+    }
     for run in runs {
         let how = setup
             .run
@@ -67,6 +73,32 @@ fn tuning_section(setup: &Setup, runs: &[Run]) -> String {
             .map(String::as_str)
             .unwrap_or("not stated by the preset (its `balancebot.tuning` has no entry)");
         let _ = writeln!(out, "- {}: {how}.", run.title());
+    }
+    out
+}
+
+/// The stability margins of the compared controllers, from the code of `balancebot margins`.
+fn margins_section(setup: &Setup, runs: &[Run]) -> String {
+    let strategies: Vec<_> = runs.iter().filter_map(|r| r.strategy).collect();
+    let mut out = String::from("## Stability margins\n\n");
+    match crate::margins::analyse(setup, &strategies) {
+        Ok(report) => {
+            let _ = writeln!(
+                out,
+                "Beside Tables 4–5: each controller's loop broken at the plant input, plant `{}` linearised at upright (preset `{}`), as `balancebot margins` prints it (which also draws the Bode and Nyquist plots). The paper gives no margins.\n",
+                report.plant, report.preset
+            );
+            out.push_str(&report.table_markdown());
+            let _ = writeln!(
+                out,
+                "\nGain margin: the factors the loop gain may drop to / rise to (an unstable plant has a lower one); delay margin: the largest pure delay at the plant input (PM/ω over the gain crossovers); sampled: the most whole control periods of input delay the loop as run survives.\n"
+            );
+            out.push_str(&report.basis_markdown());
+            out.push('\n');
+        }
+        Err(e) => {
+            let _ = writeln!(out, "Not computed for this setup: {e}\n");
+        }
     }
     out
 }
@@ -144,6 +176,7 @@ pub fn write_report(
         md,
         "\nx in cm, θ in rad; — where the signal did not settle within the run. The same numbers as CSV: `table4_x.csv`, `table5_theta.csv` (ours beside the paper's).\n"
     );
+    md.push_str(&margins_section(setup, runs));
     let _ = writeln!(md, "## Figures\n");
     let _ = writeln!(
         md,

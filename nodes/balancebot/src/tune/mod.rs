@@ -675,6 +675,24 @@ fn base_preset_text(preset: &str) -> Result<(String, String), String> {
         .map_err(|e| format!("{preset}: {e}"))
 }
 
+/// The command that wrote the preset `preset` (a built-in name or a file), as
+/// `balancebot tune` puts it at the top of the file (`# Preset `…`: produced by` and the
+/// command on the next comment line); `None` for a preset that the tuner did not write.
+pub fn preset_command(preset: &str) -> Option<String> {
+    let (text, _) = base_preset_text(preset).ok()?;
+    command_in_header(&text)
+}
+
+/// The command of a tuned preset's header (see [`preset_command`]).
+pub fn command_in_header(text: &str) -> Option<String> {
+    let mut lines = text.lines().take_while(|l| l.starts_with('#'));
+    lines.find(|l| l.starts_with("# Preset ") && l.ends_with(": produced by"))?;
+    let command = lines.next()?.trim_start_matches('#').trim();
+    command
+        .starts_with("balancebot tune ")
+        .then(|| command.to_string())
+}
+
 /// The preset YAML: the base preset with each tuned controller's values and its
 /// `balancebot.tuning.<name>` text, headed by `header` (comment lines).
 pub fn preset_yaml(
@@ -793,5 +811,19 @@ mod tests {
             Saturation::Penalise(2.5)
         );
         assert!(Saturation::parse("penalise:-1").is_err());
+    }
+
+    #[test]
+    fn the_shipped_tuned_preset_names_its_command() {
+        let command = preset_command("tuned-itae").expect("a header with the command");
+        assert!(
+            command.starts_with("balancebot tune --controller all --cost itae "),
+            "{command}"
+        );
+        assert_eq!(preset_command("nonlinear-12v"), None);
+        assert_eq!(
+            command_in_header("# Preset `x`: produced by\n#   balancebot tune --seed 2\n# (…)\n"),
+            Some("balancebot tune --seed 2".into())
+        );
     }
 }
