@@ -351,12 +351,17 @@ pub fn montecarlo_summary(
     );
     for (name, t) in &by {
         for (index, failed, peak) in &t.worst {
+            // a run without metrics fell before the push (its peak ranks it first, as infinite)
+            let peak = if peak.is_finite() {
+                format!("peak |θ| {} rad", fmt(Some(*peak)))
+            } else {
+                "fell before the push".to_string()
+            };
             let _ = writeln!(
                 md,
-                "- {} run {index}: {}, peak |θ| {} rad — `{}`",
+                "- {} run {index}: {}, {peak} — `{}`",
                 title(name),
                 if *failed { "failed" } else { "survived" },
-                fmt(Some(*peak)),
                 replay_command(jsonl, *index)
             );
         }
