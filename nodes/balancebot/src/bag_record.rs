@@ -11,7 +11,7 @@ use balancebot_msgs::topics::{self, QosClass};
 use balancebot_msgs::{AppliedDisturbance, RosMessage, StateEstimate, VoltageCommand, cdr};
 use disturbance::Injection;
 use rosbag::qos::Qos;
-use rosbag::{BagSummary, BagWriter, TopicSpec, WriterOptions};
+use rosbag::{BagSummary, BagWriter, TopicId, TopicSpec, WriterOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -90,8 +90,18 @@ pub fn disturbance_message(
 
 /// Provenance entries of a run.
 pub fn provenance(setup: &Setup, run: &Run, scenario: &str) -> BTreeMap<String, String> {
+    provenance_of(setup, run.label(), run.disturbance_onset_s, scenario)
+}
+
+/// Provenance entries of the run of `controller` (a label, `open-loop` included).
+fn provenance_of(
+    setup: &Setup,
+    controller: &str,
+    disturbance_onset_s: f64,
+    scenario: &str,
+) -> BTreeMap<String, String> {
     let mut entries = BTreeMap::new();
-    entries.insert("controller".into(), run.label().to_string());
+    entries.insert("controller".into(), controller.to_string());
     entries.insert("scenario".into(), scenario.to_string());
     entries.insert(
         "software_version".into(),
@@ -103,7 +113,7 @@ pub fn provenance(setup: &Setup, run: &Run, scenario: &str) -> BTreeMap<String, 
     );
     entries.insert(
         "disturbance_onset_s".into(),
-        run.disturbance_onset_s.to_string(),
+        disturbance_onset_s.to_string(),
     );
     entries.insert("duration_s".into(), setup.run.duration_s.to_string());
     if let Ok(revision) = std::env::var("BALANCEBOT_GIT_REVISION") {
@@ -139,40 +149,91 @@ pub fn record_run(
     run: &Run,
     scenario: &str,
 ) -> Result<BagSummary, String> {
-    let entries = provenance(setup, run, scenario);
-    let options = WriterOptions {
-        custom_data: entries
-            .iter()
-            .filter(|(k, _)| ["controller", "scenario", "software_version"].contains(&k.as_str()))
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect(),
-        ..WriterOptions::default()
-    };
-    let fail = |e: rosbag::BagError| e.to_string();
-    let mut writer = BagWriter::create(directory, options).map_err(fail)?;
-    let state = writer
-        .add_topic(topic_spec::<StateEstimate>(topics::STATE)?)
-        .map_err(fail)?;
-    let voltage = writer
-        .add_topic(topic_spec::<VoltageCommand>(topics::VOLTAGE_COMMAND)?)
-        .map_err(fail)?;
-    let disturbance = writer
-        .add_topic(topic_spec::<AppliedDisturbance>(topics::DISTURBANCE)?)
-        .map_err(fail)?;
-    writer.add_metadata("balancebot", entries).map_err(fail)?;
+    let mut bag = RunBag::create(
+        directory,
+        setup,
+        run.label(),
+        run.disturbance_onset_s,
+        scenario,
+    )?;
     for sample in &run.trajectory.samples {
+        bag.write(sample)?;
+    }
+    bag.finish()
+}
+
+/// A run's bag written sample by sample as the run goes ([`record_run`] of a run that keeps no
+/// trajectory, `scenario::execute_streamed`).
+pub struct RunBag<'a> {
+    writer: BagWriter,
+    setup: &'a Setup,
+    state: TopicId,
+    voltage: TopicId,
+    disturbance: TopicId,
+}
+
+impl<'a> RunBag<'a> {
+    /// Creates the bag folder `directory` of the run of `controller` (a label) in `setup`.
+    pub fn create(
+        directory: &Path,
+        setup: &'a Setup,
+        controller: &str,
+        disturbance_onset_s: f64,
+        scenario: &str,
+    ) -> Result<RunBag<'a>, String> {
+        let entries = provenance_of(setup, controller, disturbance_onset_s, scenario);
+        let options = WriterOptions {
+            custom_data: entries
+                .iter()
+                .filter(|(k, _)| {
+                    ["controller", "scenario", "software_version"].contains(&k.as_str())
+                })
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
+            ..WriterOptions::default()
+        };
+        let fail = |e: rosbag::BagError| e.to_string();
+        let mut writer = BagWriter::create(directory, options).map_err(fail)?;
+        let state = writer
+            .add_topic(topic_spec::<StateEstimate>(topics::STATE)?)
+            .map_err(fail)?;
+        let voltage = writer
+            .add_topic(topic_spec::<VoltageCommand>(topics::VOLTAGE_COMMAND)?)
+            .map_err(fail)?;
+        let disturbance = writer
+            .add_topic(topic_spec::<AppliedDisturbance>(topics::DISTURBANCE)?)
+            .map_err(fail)?;
+        writer.add_metadata("balancebot", entries).map_err(fail)?;
+        Ok(RunBag {
+            writer,
+            setup,
+            state,
+            voltage,
+            disturbance,
+        })
+    }
+
+    /// Writes one sample: `/state`, `/voltage_command` and `/disturbance` at its sim time.
+    pub fn write(&mut self, sample: &Sample) -> Result<(), String> {
+        let fail = |e: rosbag::BagError| e.to_string();
         let stamp_ns = (sample.time_s * 1e9).round() as i64;
         let time = stamp_ns.max(0) as u64;
         let state_cdr = encode(&state_message(stamp_ns, sample)?)?;
-        writer.write(state, time, time, &state_cdr).map_err(fail)?;
+        self.writer
+            .write(self.state, time, time, &state_cdr)
+            .map_err(fail)?;
         let voltage_cdr = encode(&voltage_message(stamp_ns, sample)?)?;
-        writer
-            .write(voltage, time, time, &voltage_cdr)
+        self.writer
+            .write(self.voltage, time, time, &voltage_cdr)
             .map_err(fail)?;
-        let disturbance_cdr = encode(&disturbance_message(stamp_ns, setup, sample)?)?;
-        writer
-            .write(disturbance, time, time, &disturbance_cdr)
-            .map_err(fail)?;
+        let disturbance_cdr = encode(&disturbance_message(stamp_ns, self.setup, sample)?)?;
+        self.writer
+            .write(self.disturbance, time, time, &disturbance_cdr)
+            .map_err(fail)
     }
-    writer.finish().map_err(fail)
+
+    /// Closes the bag (summary, metadata.yaml).
+    pub fn finish(self) -> Result<BagSummary, String> {
+        self.writer.finish().map_err(|e| e.to_string())
+    }
 }

@@ -15,7 +15,10 @@ use controller::Controller;
 use disturbance::{Disturbance, Injected};
 use plant_sim::PlantInput;
 use plant_sim::simulator::Simulator;
-pub use plant_sim::trajectory::{Sample, Trajectory, read_csv_columns};
+pub use plant_sim::trajectory::{CSV_HEADER, Sample, Trajectory, push_csv_row, read_csv_columns};
+
+/// What receives a run's samples one by one ([`run_closed_loop_each`]); an error stops the run.
+pub type Sink<'a> = dyn FnMut(&Sample) -> Result<(), String> + 'a;
 
 /// Closed-loop lockstep run of `duration_s` at `period_s` per control update.
 pub fn run_closed_loop(
@@ -25,10 +28,36 @@ pub fn run_closed_loop(
     period_s: f64,
     duration_s: f64,
 ) -> Trajectory {
+    let periods = (duration_s / period_s).round() as usize;
+    let mut samples = Vec::with_capacity(periods + 1);
+    let kept: Result<(), String> = run_closed_loop_each(
+        simulator,
+        controller,
+        disturbance,
+        period_s,
+        duration_s,
+        &mut |sample| {
+            samples.push(*sample);
+            Ok(())
+        },
+    );
+    debug_assert!(kept.is_ok());
+    Trajectory { samples }
+}
+
+/// [`run_closed_loop`] with each sample handed to `sink` as it is made instead of kept: a run
+/// in memory that does not grow with its length.
+pub fn run_closed_loop_each(
+    simulator: &mut Simulator,
+    controller: &mut dyn Controller,
+    disturbance: Option<&Disturbance>,
+    period_s: f64,
+    duration_s: f64,
+    sink: &mut Sink<'_>,
+) -> Result<(), String> {
     // Integer period count: accumulating `t += period` would drift off the grid.
     let periods = (duration_s / period_s).round() as usize;
     let start_s = simulator.time_s();
-    let mut samples = Vec::with_capacity(periods + 1);
     for k in 0..=periods {
         let time_s = start_s + k as f64 * period_s;
         let state = simulator.state();
@@ -58,9 +87,9 @@ pub fn run_closed_loop(
             sample.plant_saturated = report.saturated;
             sample.rejected_non_finite_input = report.rejected_non_finite_input;
         }
-        samples.push(sample);
+        sink(&sample)?;
     }
-    Trajectory { samples }
+    Ok(())
 }
 
 /// Open-loop run: `inputs` are `(t, voltage)` rows with increasing `t`; the voltage of row `k`
@@ -71,6 +100,21 @@ pub fn run_open_loop(
     disturbance: Option<&Disturbance>,
 ) -> Trajectory {
     let mut samples = Vec::with_capacity(inputs.len());
+    let kept: Result<(), String> = run_open_loop_each(simulator, inputs, disturbance, &mut |s| {
+        samples.push(*s);
+        Ok(())
+    });
+    debug_assert!(kept.is_ok());
+    Trajectory { samples }
+}
+
+/// [`run_open_loop`] with each sample handed to `sink` as it is made.
+pub fn run_open_loop_each(
+    simulator: &mut Simulator,
+    inputs: &[(f64, f64)],
+    disturbance: Option<&Disturbance>,
+    sink: &mut Sink<'_>,
+) -> Result<(), String> {
     for (k, &(time_s, voltage_v)) in inputs.iter().enumerate() {
         let state = simulator.state();
         let (value, injected) = sample_disturbance(disturbance, time_s);
@@ -94,9 +138,9 @@ pub fn run_open_loop(
             sample.plant_saturated = report.saturated;
             sample.rejected_non_finite_input = report.rejected_non_finite_input;
         }
-        samples.push(sample);
+        sink(&sample)?;
     }
-    Trajectory { samples }
+    Ok(())
 }
 
 fn sample_disturbance(disturbance: Option<&Disturbance>, time_s: f64) -> (f64, Injected) {

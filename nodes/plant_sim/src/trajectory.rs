@@ -52,22 +52,30 @@ impl Trajectory {
     /// form, so reading them back gives the same bits.
     pub fn to_csv(&self) -> String {
         let mut out = String::with_capacity(64 * (self.samples.len() + 1));
-        out.push_str("t,x,x_dot,theta,theta_dot,voltage\n");
+        out.push_str(CSV_HEADER);
         for s in &self.samples {
-            let st = &s.state;
-            let _ = writeln!(
-                out,
-                "{},{},{},{},{},{}",
-                s.time_s,
-                st.position_m,
-                st.velocity_m_s,
-                st.tilt_rad,
-                st.tilt_rate_rad_s,
-                s.applied_voltage_v
-            );
+            push_csv_row(&mut out, s);
         }
         out
     }
+}
+
+/// The header line of [`Trajectory::to_csv`].
+pub const CSV_HEADER: &str = "t,x,x_dot,theta,theta_dot,voltage\n";
+
+/// Appends `sample` as a row of [`Trajectory::to_csv`] (for a writer that streams the rows).
+pub fn push_csv_row(out: &mut String, s: &Sample) {
+    let st = &s.state;
+    let _ = writeln!(
+        out,
+        "{},{},{},{},{},{}",
+        s.time_s,
+        st.position_m,
+        st.velocity_m_s,
+        st.tilt_rad,
+        st.tilt_rate_rad_s,
+        s.applied_voltage_v
+    );
 }
 
 impl Trajectory {

@@ -4,6 +4,7 @@
 use super::{ConfigArgs, Error, strategy, strategy_parser};
 use crate::{bag_record, report, runner, scenario, setup};
 use controller::Strategy;
+use std::io::Write;
 use std::path::PathBuf;
 
 /// The scenario of `sim --controller open-loop` unless one is named: upright start, no
@@ -82,27 +83,15 @@ pub fn run(args: Args) -> Result<(), Error> {
     };
     let mut runs = Vec::new();
     for strategy in &strategies {
-        let run = scenario::execute(&setup, *strategy, inputs.as_deref())?;
-        if let Some(path) = &args.output_csv {
-            let path = if strategies.len() > 1 {
-                report::suffixed(path, run.label())
-            } else {
-                path.clone()
-            };
-            std::fs::write(&path, run.trajectory.to_csv())
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-        }
-        if let Some(directory) = &args.bag {
-            let directory = if strategies.len() > 1 {
-                let mut name = directory.as_os_str().to_os_string();
-                name.push(format!("-{}", run.label()));
-                PathBuf::from(name)
-            } else {
-                directory.clone()
-            };
-            bag_record::record_run(&directory, &setup, &run, &setup.scenario)?;
-        }
-        runs.push(run);
+        let label = strategy.map(Strategy::name).unwrap_or("open-loop");
+        runs.push(run_streamed(
+            &args,
+            &setup,
+            *strategy,
+            label,
+            strategies.len() > 1,
+            inputs.as_deref(),
+        )?);
     }
     print!("{}", report::render(&setup, &runs, args.format)?);
     if args.format != report::Format::Markdown {
@@ -111,6 +100,85 @@ pub fn run(args: Args) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// One run, its samples written to the CSV and the bag as they are made (memory does not grow
+/// with the run's length: `scenario::execute_streamed`).
+fn run_streamed(
+    args: &Args,
+    setup: &setup::Setup,
+    strategy: Option<Strategy>,
+    label: &str,
+    several: bool,
+    inputs: Option<&[(f64, f64)]>,
+) -> Result<scenario::Run, Error> {
+    let mut csv = match &args.output_csv {
+        Some(path) => {
+            let path = if several {
+                report::suffixed(path, label)
+            } else {
+                path.clone()
+            };
+            let file =
+                std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let mut writer = std::io::BufWriter::new(file);
+            writer
+                .write_all(runner::CSV_HEADER.as_bytes())
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            Some((writer, path))
+        }
+        None => None,
+    };
+    let mut bag = match &args.bag {
+        Some(directory) => {
+            let directory = if several {
+                let mut name = directory.as_os_str().to_os_string();
+                name.push(format!("-{label}"));
+                PathBuf::from(name)
+            } else {
+                directory.clone()
+            };
+            let onset_s = scenario::disturbance(setup)?.1;
+            Some(bag_record::RunBag::create(
+                &directory,
+                setup,
+                label,
+                onset_s,
+                &setup.scenario,
+            )?)
+        }
+        None => None,
+    };
+    let mut line = String::new();
+    let run = scenario::execute_streamed(
+        setup,
+        strategy,
+        inputs,
+        scenario::STREAMED_KEEP_SAMPLES,
+        &mut |sample| {
+            if let Some((writer, path)) = &mut csv {
+                line.clear();
+                runner::push_csv_row(&mut line, sample);
+                writer
+                    .write_all(line.as_bytes())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+            if let Some(bag) = &mut bag {
+                bag.write(sample)?;
+            }
+            Ok(())
+        },
+    )?;
+    if let Some((writer, path)) = csv {
+        writer
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    if let Some(bag) = bag {
+        bag.finish()?;
+    }
+    Ok(run)
 }
 
 /// `sim --run-of RESULTS.jsonl:INDEX`.

@@ -128,6 +128,11 @@ fn metrics_of(run: &Run) -> &RunMetrics {
         .expect("run_controllers returns measured runs only")
 }
 
+/// Most control periods per controller a comparison takes: it keeps every controller's
+/// trajectory for its plots and tables (72 bytes a sample, ≈ 144 MB each at the limit).
+/// `balancebot sim` streams longer runs in flat memory.
+pub const MAX_PERIODS_PER_RUN: f64 = 2e6;
+
 /// Runs `strategies` in order; returns the runs and their wall times.
 pub fn run_controllers(
     setup: &Setup,
@@ -136,6 +141,17 @@ pub fn run_controllers(
     out_dir: &Path,
     progress: bool,
 ) -> Result<(Vec<Run>, Vec<Duration>), String> {
+    let period_s = setup.controller.control_period_s;
+    let periods = (setup.run.duration_s / period_s).round();
+    if periods > MAX_PERIODS_PER_RUN {
+        return Err(format!(
+            "parameter 'balancebot.duration_s': a comparison keeps every trajectory for its plots, at most {} control periods per controller ({} s at this control period; got {} s = {} periods); `balancebot sim` streams longer runs",
+            params::number(MAX_PERIODS_PER_RUN),
+            params::number(MAX_PERIODS_PER_RUN * period_s),
+            params::number(setup.run.duration_s),
+            params::number(periods)
+        ));
+    }
     let bar = progress_bar(progress, strategies.len());
     let mut runs = Vec::new();
     let mut wall_times = Vec::new();
