@@ -139,7 +139,9 @@ pub struct ConfigArgs {
     /// nonlinear → `nonlinear-12v`) unless --preset is given.
     #[arg(long, value_enum)]
     plant: Option<PlantChoice>,
-    /// Preset: `paper` (Table 3 on eq. 5), `nonlinear-12v` (tuned, 12 V limit), or a file.
+    /// Preset: `paper` (Table 3 on eq. 5), `nonlinear-12v` (tuned by hand, 12 V limit),
+    /// `tuned-itae` (`nonlinear-12v` with every controller tuned by `balancebot tune`, ITAE), or a
+    /// file.
     #[arg(long, value_name = "NAME|FILE")]
     preset: Option<String>,
     /// Scenario: `paper-impulse` (default), `initial-tilt`, `quiet`, or a file.
