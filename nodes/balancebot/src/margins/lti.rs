@@ -302,12 +302,33 @@ pub fn phase_margin_deg(l: Complex<f64>) -> f64 {
     l.im.atan2(l.re).to_degrees().rem_euclid(360.0) - 180.0
 }
 
-/// Eigenvalues of a square matrix.
+/// QR sweeps one Schur decomposition may take (a 12 × 12 companion matrix converges in a few
+/// dozen).
+const MAX_SCHUR_SWEEPS: usize = 10_000;
+
+/// Eigenvalues of a square matrix: balanced first (Parlett–Reinsch, as LAPACK's `dgeev` does
+/// and python-control's roots get), then a Schur decomposition with a bounded number of QR
+/// sweeps. nalgebra's `complex_eigenvalues` sweeps until it converges, and on the unbalanced
+/// companion matrix of some random loops it ran for many minutes (found by the random-loop
+/// test in tests/margins.rs, which hung a CI run). NaN for each eigenvalue if no attempt
+/// converges, which no caller takes for a root.
 pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
     if m.nrows() == 0 {
         return Vec::new();
     }
-    m.complex_eigenvalues().iter().copied().collect()
+    let mut balanced = m.clone();
+    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut balanced);
+    for (matrix, eps) in [
+        (&balanced, f64::EPSILON),
+        (&balanced, 1e3 * f64::EPSILON),
+        (m, f64::EPSILON),
+    ] {
+        if let Some(schur) = nalgebra::linalg::Schur::try_new(matrix.clone(), eps, MAX_SCHUR_SWEEPS)
+        {
+            return schur.complex_eigenvalues().iter().copied().collect();
+        }
+    }
+    vec![Complex::new(f64::NAN, f64::NAN); m.nrows()]
 }
 
 /// The monic polynomial with these roots (conjugate pairs expected), lowest power first.
