@@ -429,6 +429,9 @@ def scenario_parameters(peer: Peer, args):
     set_("strategy unknown", [Parameter("strategy", value="warp-drive")])
     set_("undeclared", [Parameter("no_such_parameter", value=1.0)])
     set_("control period", [Parameter("control_period_s", value=0.002)])  # fixed at start-up
+    # out of range at run time: refused with the reason, the node keeps running (issue 15)
+    set_("voltage negative", [Parameter("voltage_limit_v", value=-1.0)])
+    set_("voltage nan", [Parameter("voltage_limit_v", value=float("nan"))])
     set_("atomically good", [Parameter("strategy", value="pd"), Parameter("voltage_limit_v", value=11.0)],
          atomically=True)
     set_("atomically bad", [Parameter("strategy", value="lqr"), Parameter("voltage_limit_v", value="high")],

@@ -527,7 +527,9 @@ def test_parameters_as_ros2_param_does_them(bus):
     assert good["results"][0]["successful"] is True, good
     assert good["after"][0] == [4, "smc"] and good["status"]["strategy"] == "smc"
     for label, words in (("strategy integer", []), ("strategy unknown", ["warp-drive"]), ("undeclared", []),
-                         ("control period", ["control_period_s"])):
+                         ("control period", ["control_period_s"]),
+                         ("voltage negative", ["set_parameters: parameter 'controller.voltage_limit_v'"]),
+                         ("voltage nan", ["set_parameters: parameter 'controller.voltage_limit_v'"])):
         refused = sets[label]
         assert refused["results"][0]["successful"] is False and refused["results"][0]["reason"], refused
         assert all(w in refused["results"][0]["reason"] for w in words), refused

@@ -189,7 +189,7 @@ impl ParameterGate {
         let mut candidate = current.clone();
         let text = to_yaml_text(value).map_err(|e| format!("{name}: {e}"))?;
         candidate
-            .set_override(&self.node, name, &text)
+            .set_override_from(&self.node, name, &text, "set_parameters")
             .map_err(|e| e.to_string())?;
         let unchanged = candidate.to_params_file(&self.node) == current.to_params_file(&self.node);
         if !unchanged

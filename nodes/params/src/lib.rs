@@ -329,7 +329,18 @@ impl ParameterSet {
 
     /// A command-line override `key:=value` for `node` (value in YAML syntax, as `ros2 run -p`).
     pub fn set_override(&mut self, node: &str, key: &str, value: &str) -> Result<(), ConfigError> {
-        let origin = "command line";
+        self.set_override_from(node, key, value, "command line")
+    }
+
+    /// [`ParameterSet::set_override`] from somewhere else than the command line (a
+    /// `set_parameters` request at run time): `origin` is what errors about the value name.
+    pub fn set_override_from(
+        &mut self,
+        node: &str,
+        key: &str,
+        value: &str,
+        origin: &str,
+    ) -> Result<(), ConfigError> {
         if key.split('.').any(str::is_empty) {
             return Err(ConfigError(format!(
                 "{origin}: parameter '{}': has an empty name part (ROS 2 parameter names have none)",
