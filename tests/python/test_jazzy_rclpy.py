@@ -3,7 +3,7 @@
 pipeline (tests/jazzy/build_msgs.sh). All on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST),
 one ROS_DOMAIN_ID per test (from BALANCEBOT_JAZZY_DOMAIN_BASE, default 1 or 14), one rclpy process (RMW
 context) per peer: jazzy_peer.py does the rclpy part, this file computes what to expect
-independently (the topic table in nodes/rosnode/src/topics.rs, the config files,
+independently (the topic contract in msgs/src/topics.rs, the config files,
 `balancebot sim`) and compares. Every peer run also fails on any warning or error that rclpy,
 rcl, rmw_fastrtps or Fast DDS printed (jazzy_harness.Peer.check_output).
 
@@ -25,7 +25,7 @@ from conftest import REPO
 import jazzy_harness as jh
 from jazzy_harness import Bus
 
-TOPICS_RS = REPO / "nodes" / "rosnode" / "src" / "topics.rs"
+TOPICS_RS = REPO / "msgs" / "src" / "topics.rs"
 PERIOD_S = 0.001
 
 
@@ -45,10 +45,24 @@ def bus(tmp_path):
 # what to expect, from the sources rather than from the nodes
 
 
+# QoS class of msgs/src/topics.rs → the rosnode::qos profiles it stands for (publisher first)
+QOS_CLASS_PROFILES = {
+    "Reliable": ["reliable"], "SensorData": ["sensor_data"], "Status": ["status"],
+    "Disturbance": ["disturbance"], "Clock": ["clock_publisher", "clock_subscription"],
+}
+
+
 def topic_table():
-    """(topics, services) of the table in topics.rs: absolute name → (type, [qos profile names])."""
+    """(topics, services) of the contract in msgs/src/topics.rs: absolute name → (type, [qos
+    profile names]). Types come from its table, QoS classes from its `TOPICS` array (the code
+    the nodes use), names through its `pub const` definitions."""
+    text = TOPICS_RS.read_text()
+    consts = dict(re.findall(r'pub const ([A-Z_]+): &str = "([^"]+)";', text))
+    qos_of = {consts[name]: QOS_CLASS_PROFILES[cls] for name, cls in
+              re.findall(r"name: ([A-Z_]+),\s*type_name: [^,]+,\s*qos: QosClass::(\w+)", text)}
+    assert qos_of, "no Topic entries found in " + str(TOPICS_RS)
     topics, services = {}, {}
-    for line in TOPICS_RS.read_text().splitlines():
+    for line in text.splitlines():
         if not line.startswith("//! |") or line.startswith("//! |---"):
             continue
         cells = [c.strip() for c in line[len("//! |"):].rstrip("|").split("|")]
@@ -56,10 +70,13 @@ def topic_table():
         types = re.findall(r"`([^`]+)`", cells[1])
         if not names or not types:
             continue  # the header row
-        qos = re.findall(r"qos::(\w+)", cells[2])
-        target = services if cells[0].startswith("service") else topics
-        for name in names:
-            target["/" + name] = (types[0], qos)
+        if cells[0].startswith("service"):
+            for name in names:
+                services["/" + name] = (types[0], [])
+        else:
+            for name in names:
+                topics["/" + name] = (types[0], qos_of[name])
+    assert set(qos_of) == {t[1:] for t in topics}, (sorted(qos_of), sorted(topics))
     return topics, services
 
 
