@@ -271,3 +271,36 @@ fn sigint_keeps_the_best_so_far() {
     // and it is a working preset
     assert!(itae(preset.to_str().unwrap(), "lqr").is_finite());
 }
+
+#[test]
+fn a_budget_below_the_first_batch_is_refused_in_one_line_and_writes_nothing() {
+    // LQR's space is 4 parameters: CMA-ES's first generation is 4 + ⌊3 ln 4⌋ = 8 points,
+    // Nelder–Mead's first simplex 5, the swarm 12
+    for (method, evaluations, first) in [
+        ("cmaes", "7", "8"),
+        ("nelder-mead", "4", "5"),
+        ("particle-swarm", "11", "12"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = tune(
+            dir.path(),
+            &[
+                "--controller",
+                "lqr",
+                "--optimiser",
+                method,
+                "--evaluations",
+                evaluations,
+            ],
+        );
+        let text = stderr(&out);
+        assert!(!out.status.success(), "{method}: {text}");
+        assert_eq!(text.trim_end().lines().count(), 1, "{text}");
+        assert!(
+            text.contains(&format!("--evaluations {evaluations}:"))
+                && text.contains(&format!("at least {first} for `lqr`")),
+            "{text}"
+        );
+        assert!(!dir.path().join("tuned.yaml").exists());
+    }
+}

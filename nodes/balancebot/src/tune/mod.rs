@@ -528,6 +528,18 @@ pub fn tune(choices: &Choices, options: &TuneOptions) -> Result<Tuning, String> 
             })
         })
         .collect::<Result<_, _>>()?;
+    for space in &spaces {
+        let first = options.method.first_batch(space.parameters.len());
+        if options.budget < first {
+            return Err(format!(
+                "--evaluations {}: {} needs at least {first} for `{}` (its first batch over {} parameters); a smaller budget would evaluate nothing and write the start",
+                options.budget,
+                options.method.name(),
+                space.strategy,
+                space.parameters.len()
+            ));
+        }
+    }
     let cases = cases(choices, options)?;
     let model = crate::model::linear_model(&cases[0].setup)?;
     let bar = progress_bar(options.progress, options.budget * spaces.len());

@@ -35,7 +35,25 @@ impl Method {
             Method::ParticleSwarm => "particle swarm",
         }
     }
+
+    /// Evaluations of the method's first batch over `n` parameters (CMA-ES's first generation
+    /// `λ = 4 + ⌊3 ln n⌋`, the first simplex, the swarm): a smaller budget evaluates nothing.
+    pub fn first_batch(self, n: usize) -> usize {
+        match self {
+            Method::Cmaes => cmaes_population(n),
+            Method::NelderMead => n + 1,
+            Method::ParticleSwarm => PARTICLES,
+        }
+    }
 }
+
+/// CMA-ES's default population over `n` parameters.
+fn cmaes_population(n: usize) -> usize {
+    4 + (3.0 * (n as f64).ln()).floor() as usize
+}
+
+/// The swarm's size.
+const PARTICLES: usize = 12;
 
 /// What the minimiser is told about each batch: the points, answered by their objective values
 /// (lower is better) in the same order; `None` once it should stop (a signal, a target).
@@ -93,7 +111,7 @@ fn cmaes(start: &[f64], budget: usize, seed: u64, objective: &mut Objective<'_>)
     let n = start.len();
     let mut rng = Random::new(seed);
     let mut used = 0usize;
-    let mut lambda = 4 + (3.0 * (n as f64).ln()).floor() as usize;
+    let mut lambda = cmaes_population(n);
     let mut restart_from: DVector<f64> = DVector::from_column_slice(start);
     let mut best = (f64::INFINITY, restart_from.clone());
     let nf = n as f64;
@@ -299,7 +317,6 @@ fn particle_swarm(
     seed: u64,
     objective: &mut Objective<'_>,
 ) -> Ending {
-    const PARTICLES: usize = 12;
     const INERTIA: f64 = 0.7298;
     const PULL: f64 = 1.4962;
     const MAX_SPEED: f64 = 0.2;
