@@ -15,8 +15,9 @@ use controller::supervisor::Supervisor;
 use controller::{Strategy, registry};
 use plant_sim::State;
 use ros2_client::{NodeOptions, ParameterValue};
+use rosnode::rt::{LatencyHistogram, StallEvent, StallLog, TimingReport, monotonic_ns};
 use rosnode::{
-    LogLevel, NodeSetup, Publisher, RosArgs, RosNode, Server, Subscription, qos, topics,
+    LogLevel, LoopPublisher, NodeSetup, RosArgs, RosNode, Server, Subscription, qos, topics,
 };
 use std::collections::BTreeMap;
 use std::io::Write as _;
@@ -47,8 +48,8 @@ struct Io {
     parameter_events: Receiver<ParameterEvent>,
     states: Subscription<StateEstimate>,
     disturbances: Subscription<AppliedDisturbance>,
-    commands: Publisher<VoltageCommand>,
-    status: Publisher<ControllerStatus>,
+    commands: LoopPublisher<VoltageCommand>,
+    status: LoopPublisher<ControllerStatus>,
     set_strategy: Server<SetStrategyRequest, SetStrategyResponse>,
     control: ControlLoop,
     run: RunConfig,
@@ -80,6 +81,16 @@ pub fn run() -> Result<bool, String> {
             &format!("{} (built in)", balancebot_config::NODE_PRESET.path),
         )
         .map_err(|e| e.to_string())?;
+    // The real-time options act before the participant exists, so that RustDDS's threads,
+    // which carry the loop's messages, inherit the priority.
+    let node_name = ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| NODE_NAME.to_string());
+    let early = rosnode::load_parameters(setup.parameters.clone(), &ros_args, &node_name)
+        .map_err(|e| e.to_string())?;
+    let early_run: RunConfig = early.read(&node_name, "run").map_err(|e| e.to_string())?;
+    early_run.realtime_options().apply()?;
     let (sender, parameter_events) = mpsc::channel();
     // The gate validates and applies parameter sets; it needs the merged parameters, which
     // exist only once rosnode has read the files, so it is made inside the options hook.
@@ -112,12 +123,18 @@ pub fn run() -> Result<bool, String> {
     let disturbances = node
         .subscription::<AppliedDisturbance>(topics::DISTURBANCE, qos::disturbance())
         .map_err(dds)?;
-    let commands = node
-        .publisher::<VoltageCommand>(topics::VOLTAGE_COMMAND, qos::reliable())
+    let mut commands = node
+        .loop_publisher::<VoltageCommand>(topics::VOLTAGE_COMMAND, qos::reliable())
         .map_err(dds)?;
-    let status = node
-        .publisher::<ControllerStatus>(topics::CONTROLLER_STATUS, qos::status())
+    let mut status = node
+        .loop_publisher::<ControllerStatus>(topics::CONTROLLER_STATUS, qos::status())
         .map_err(dds)?;
+    // Lockstep has no deadline to keep: its calls are not timed.
+    let timed = run.time_mode == TimeMode::Realtime;
+    commands.set_timed(timed);
+    status.set_timed(timed);
+    commands.reserve_stats();
+    status.reserve_stats();
     let set_strategy = node
         .server::<SetStrategy>(topics::SET_STRATEGY)
         .map_err(dds)?;
@@ -129,7 +146,7 @@ pub fn run() -> Result<bool, String> {
     node.log(
         LogLevel::Info,
         &format!(
-            "{} mode, strategy {}, period {} s, design model {:?}, SetStrategy framed {:?}",
+            "{} mode, strategy {}, period {} s, design model {:?}, SetStrategy framed {:?}; {}",
             match run.time_mode {
                 TimeMode::Lockstep => "lockstep",
                 TimeMode::Realtime => "realtime",
@@ -137,7 +154,8 @@ pub fn run() -> Result<bool, String> {
             supervisor.strategy().name(),
             period_s,
             run.design_model,
-            node.service_framing()
+            node.service_framing(),
+            run.realtime_options().describe()
         ),
     );
     let mut io = Io {
@@ -300,25 +318,23 @@ impl Io {
         }
     }
 
-    fn publish_command(&self, stamp: Time, output: controller::ControlOutput) -> VoltageCommand {
+    fn publish_command(
+        &mut self,
+        stamp: Time,
+        output: controller::ControlOutput,
+    ) -> VoltageCommand {
         let command = VoltageCommand {
             header: Header::new(stamp, ""),
             voltage: output.voltage_v,
             saturated: output.saturated,
         };
-        if let Err(e) = self.commands.publish(command.clone()) {
-            self.node
-                .log(LogLevel::Warn, &format!("publishing the command: {e:?}"));
-        }
+        self.commands.publish_logged(&self.node, command.clone());
         command
     }
 
-    fn publish_status(&self, stamp: Time, loop_period_s: f64) {
+    fn publish_status(&mut self, stamp: Time, loop_period_s: f64) {
         let status = self.control.status(Header::new(stamp, ""), loop_period_s);
-        if let Err(e) = self.status.publish(status) {
-            self.node
-                .log(LogLevel::Warn, &format!("publishing the status: {e:?}"));
-        }
+        self.status.publish_logged(&self.node, status);
     }
 
     /// Lockstep: one command per new state stamp, the cached one for a repeated stamp.
@@ -345,10 +361,8 @@ impl Io {
                     match &answered {
                         Some(command) if command.header.stamp == stamp => {
                             // A re-sent state: the same answer, the controller untouched.
-                            if let Err(e) = self.commands.publish(command.clone()) {
-                                self.node
-                                    .log(LogLevel::Warn, &format!("re-publishing: {e:?}"));
-                            }
+                            let command = command.clone();
+                            self.commands.publish_logged(&self.node, command);
                         }
                         Some(command) if command.header.stamp > stamp => {
                             self.control.reject(format!(
@@ -474,6 +488,7 @@ impl Io {
         let status_period = Duration::from_secs_f64(self.run.status_period_s);
         let stale_after = period * self.run.stale_state_periods;
         let waiter = rosnode::Waiter::new();
+        let mut timing = RealtimeTiming::new(period);
         let mut newest: Option<(StateEstimate, Instant)> = None;
         let mut offset_m = 0.0;
         let mut last_step: Option<Instant> = None;
@@ -485,16 +500,35 @@ impl Io {
             match waiter.take(&self.states) {
                 Ok(Some(state)) => {
                     let received = Instant::now();
+                    let woken_ns = timing.taken(waiter.take_woken_ns());
                     self.mark_ready();
                     let repeated = newest
                         .as_ref()
                         .is_some_and(|(m, _)| m.header.stamp == state.header.stamp);
+                    let out_of_order = newest
+                        .as_ref()
+                        .is_some_and(|(m, _)| m.header.stamp > state.header.stamp);
+                    if out_of_order {
+                        // Older than one already answered (a reliable repair after a link
+                        // outage): answering it now would command from the past.
+                        timing.out_of_order += 1;
+                        self.node.log(
+                            LogLevel::Warn,
+                            &format!(
+                                "state stamped {:.3} s is older than the newest ({:.3} s): ignored (out of order)",
+                                state.header.stamp.as_secs_f64(),
+                                newest.as_ref().map_or(0.0, |(m, _)| m.header.stamp.as_secs_f64())
+                            ),
+                        );
+                        continue;
+                    }
                     if !repeated {
                         self.drain_disturbances(None, |_, offset| offset_m = offset);
                         let output =
                             self.control
                                 .step(&to_state(&state), offset_m, self.period_s, None);
                         self.publish_command(state.header.stamp, output);
+                        timing.answered(woken_ns);
                         let loop_period_s = last_step.map_or(0.0, |t| (received - t).as_secs_f64());
                         last_step = Some(received);
                         if received >= next_status {
@@ -557,5 +591,77 @@ impl Io {
         // The motors must not keep the last voltage once nobody updates it.
         let stamp = newest.map(|(m, _)| m.header.stamp).unwrap_or_default();
         self.publish_command(stamp, controller::ControlOutput::default());
+        let report = TimingReport {
+            node: self.node.name().to_string(),
+            options: self.run.realtime_options().describe(),
+            cycles: timing.answers,
+            missed: timing.missed,
+            wake_latency: timing.wake.summary(),
+            other: vec![("state_to_command".to_string(), timing.answer.summary())],
+            publishers: vec![self.commands.stats().clone(), self.status.stats().clone()],
+            wake_histogram_us: timing.wake.nonzero_buckets_us(),
+            late_wakeups: timing.late.events().to_vec(),
+        };
+        rosnode::outln!("{}", report.line());
+        rosnode::outln!(
+            "controller realtime: {} states answered, {} later than one period after they arrived; wake-up latency {}; state to command {}; longest publish {:.3} ms (longest that waited in DDS {:.3} ms), {} dropped; {} out-of-order states ignored",
+            timing.answers,
+            timing.missed,
+            report.wake_latency,
+            timing.answer.summary(),
+            report.longest_publish_us() / 1e3,
+            report.longest_blocked_publish_us() / 1e3,
+            report.dropped(),
+            timing.out_of_order
+        );
+    }
+}
+
+/// The realtime loop's timing: from the moment RustDDS had a state for the loop (its waiter
+/// was woken) to the loop taking it (wake-up latency) and to the command being published; an
+/// answer later than one control period after the state arrived is a missed deadline.
+struct RealtimeTiming {
+    period_ns: u64,
+    wake: LatencyHistogram,
+    answer: LatencyHistogram,
+    late: StallLog,
+    answers: u64,
+    missed: u64,
+    out_of_order: u64,
+}
+
+impl RealtimeTiming {
+    fn new(period: Duration) -> RealtimeTiming {
+        RealtimeTiming {
+            period_ns: period.as_nanos() as u64,
+            wake: LatencyHistogram::new(),
+            answer: LatencyHistogram::new(),
+            late: StallLog::default(),
+            answers: 0,
+            missed: 0,
+            out_of_order: 0,
+        }
+    }
+
+    /// A state was taken; `woken_ns` is when its wake-up came (none: it was already there).
+    fn taken(&mut self, woken_ns: Option<u64>) -> Option<u64> {
+        let now = monotonic_ns();
+        if let Some(woken) = woken_ns.filter(|w| *w <= now) {
+            self.wake.record(now - woken);
+            self.late.note(woken, now - woken, StallEvent::WAKE);
+        }
+        woken_ns
+    }
+
+    /// Its command has been published.
+    fn answered(&mut self, woken_ns: Option<u64>) {
+        self.answers += 1;
+        let now = monotonic_ns();
+        if let Some(woken) = woken_ns.filter(|w| *w <= now) {
+            self.answer.record(now - woken);
+            if now - woken > self.period_ns {
+                self.missed += 1;
+            }
+        }
     }
 }

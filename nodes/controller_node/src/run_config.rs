@@ -65,6 +65,10 @@ pub struct RunConfig {
     /// arrived (set it when a disturbance node runs, so its position offset is applied exactly
     /// as the in-process runner does).
     pub wait_for_disturbance: bool,
+    /// SCHED_FIFO priority of the node (1..=99), 0 = the default scheduler.
+    pub realtime_priority: i32,
+    /// Lock every page of the node in memory (mlockall).
+    pub lock_memory: bool,
 }
 
 impl Default for RunConfig {
@@ -79,6 +83,8 @@ impl Default for RunConfig {
             bumpless_time_constant_s: 0.1,
             service_framing: None,
             wait_for_disturbance: false,
+            realtime_priority: 0,
+            lock_memory: false,
         }
     }
 }
@@ -93,11 +99,17 @@ impl Validate for RunConfig {
         if self.design_model == DesignModel::Explicit {
             self.explicit_model()?;
         }
-        Ok(())
+        self.realtime_options().validate()
     }
 }
 
 impl RunConfig {
+    /// `realtime_priority` and `lock_memory` (the controller's loop waits on states, not on a
+    /// clock: it has no spin).
+    pub fn realtime_options(&self) -> rosnode::rt::RealtimeOptions {
+        rosnode::rt::RealtimeOptions::new(self.realtime_priority, self.lock_memory, 0)
+    }
+
     fn explicit_model(&self) -> Result<LinearModel, ParamError> {
         if self.model_a.len() != 16 {
             return Err(ParamError::new(

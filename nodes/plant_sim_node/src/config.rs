@@ -35,6 +35,12 @@ pub struct RunConfig {
     pub trajectory_csv: PathBuf,
     /// Lockstep: how long to wait for any one period's inputs before giving up, s.
     pub startup_timeout_s: f64,
+    /// SCHED_FIFO priority of the node (1..=99), 0 = the default scheduler.
+    pub realtime_priority: i32,
+    /// Lock every page of the node in memory (mlockall).
+    pub lock_memory: bool,
+    /// Realtime: spin this long before each deadline instead of sleeping through it, µs.
+    pub spin_us: u32,
 }
 
 impl Default for RunConfig {
@@ -47,6 +53,9 @@ impl Default for RunConfig {
             command_timeout_s: 0.05,
             trajectory_csv: PathBuf::new(),
             startup_timeout_s: 30.0,
+            realtime_priority: 0,
+            lock_memory: false,
+            spin_us: 0,
         }
     }
 }
@@ -55,6 +64,11 @@ impl RunConfig {
     /// Number of lockstep periods: `round(duration / period)`, as `balancebot::runner` counts.
     pub fn periods(&self) -> usize {
         (self.duration_s / self.control_period_s).round() as usize
+    }
+
+    /// `realtime_priority`, `lock_memory`, `spin_us` together.
+    pub fn realtime_options(&self) -> rosnode::rt::RealtimeOptions {
+        rosnode::rt::RealtimeOptions::new(self.realtime_priority, self.lock_memory, self.spin_us)
     }
 
     pub fn trajectory_csv(&self) -> Option<&std::path::Path> {
@@ -87,7 +101,8 @@ impl Validate for RunConfig {
             ));
         }
         require_positive("command_timeout_s", self.command_timeout_s)?;
-        require_positive("startup_timeout_s", self.startup_timeout_s)
+        require_positive("startup_timeout_s", self.startup_timeout_s)?;
+        self.realtime_options().validate()
     }
 }
 
@@ -129,8 +144,13 @@ TIME MODES
             command, then a fixed-rate wall-clock loop from there; applies the newest command
             unless it is older than run.command_timeout_s (then 0 V). Stamps are the system
             time at the first command plus the plant's time.
-  Prints `balancebot-ready <node>` on stdout when the first command arrives, and one summary
-  line at the end. SIGINT/SIGTERM stop the loop (the CSV is still written), exit 0.
+  Realtime runs its loop on its own thread (absolute deadlines on CLOCK_MONOTONIC, no
+  allocation, no DDS call); the main thread publishes and takes the inputs. A publish never
+  waits for a subscriber (reliable topics: a full send window drops the sample, counted).
+  Prints `balancebot-ready <node>` on stdout when the first command arrives, and at the end a
+  `balancebot-timing {json}` line (realtime: cycles, missed deadlines, wake-up latency, each
+  publisher's calls, drops and longest call) and one summary line. SIGINT/SIGTERM stop the
+  loop (the CSV is still written), exit 0.
 
 PARAMETERS (--ros-args --params-file FILE -p key:=value, node `plant_sim`)
   run.time_mode            lockstep | realtime                         [realtime]
@@ -140,6 +160,9 @@ PARAMETERS (--ros-args --params-file FILE -p key:=value, node `plant_sim`)
   run.command_timeout_s    realtime watchdog, s                        [0.05]
   run.trajectory_csv       write t,x,x_dot,theta,theta_dot,voltage here [\"\"]
   run.startup_timeout_s    lockstep: give up waiting for a period's inputs after, s [30]
+  run.realtime_priority    SCHED_FIFO priority 1..99 of the node's threads, 0 = default [0]
+  run.lock_memory          mlockall: no page of the node is swapped out [false]
+  run.spin_us              realtime: spin this long before each deadline, µs (≤ 500) [0]
   model (nonlinear | paper-linear), integration_step_s, voltage_saturation, voltage_limit_v,
   viscous_friction_n_s_per_m, initial_state.{position_m, velocity_m_s, tilt_rad,
   tilt_rate_rad_s}, robot.*: the plant_sim library's PlantConfig.
@@ -189,6 +212,9 @@ mod tests {
             ("run: {time_mode: lockstep}", "run.duration_s"),
             ("run: {command_timeout_s: 0}", "run.command_timeout_s"),
             ("integration_step_s: 1.0", "integration_step_s"),
+            ("run: {realtime_priority: 100}", "run.realtime_priority"),
+            ("run: {realtime_priority: -3}", "run.realtime_priority"),
+            ("run: {spin_us: 900}", "run.spin_us"),
         ] {
             let text = format!("plant_sim:\n  ros__parameters:\n    {yaml}\n");
             let error = read(&text).unwrap_err().to_string();

@@ -64,6 +64,9 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     let config = NodeConfig::read(&parameters, &node_name).map_err(|e| e.to_string())?;
     let mut simulator = Simulator::from_config(&config.plant).map_err(|e| e.to_string())?;
     let stop = rosnode::stop_flag().map_err(|e| format!("installing signal handlers: {e}"))?;
+    // Before the participant: RustDDS's threads, which carry the loop's messages, inherit the
+    // priority.
+    config.run.realtime_options().apply()?;
 
     let setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
     let node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
@@ -73,6 +76,7 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     };
     let lockstep = config.run.time_mode == TimeMode::Lockstep;
     let mut shell = Shell::new(node, lockstep, constants).map_err(|e| e.to_string())?;
+    shell.set_publish_timing(!lockstep);
 
     let outcome = if lockstep {
         lockstep::run(&mut shell, &mut simulator, &config.run, &stop)

@@ -9,18 +9,30 @@
 //! first command plus the plant's time, so they are ROS (wall-clock) times that advance exactly
 //! with the plant. Missed deadlines are counted and integrated in the next cycle, so the plant
 //! keeps pace with the wall clock.
+//!
+//! Two threads, so that nothing DDS does can delay a cycle: the *loop thread* owns the
+//! simulator, waits for each absolute deadline (`rosnode::rt::Periodic`), reads the newest
+//! command and disturbance from a [`Mailbox`], integrates, and hands each state to the *I/O
+//! thread* through a bounded channel; it never allocates, never logs and never calls DDS
+//! after it started (tests/alloc.rs counts). The I/O thread (the node's main thread) wakes on
+//! each state and on each DDS sample, publishes (timed, never waiting: `rosnode::qos`),
+//! puts the inputs in the mailbox with their arrival time, logs, and keeps the trajectory.
 
 use crate::Outcome;
 use crate::config::RunConfig;
+use crate::outputs;
 use crate::shell::{Shell, disturbance_is_finite};
+use balancebot_msgs::AppliedDisturbance;
 use balancebot_msgs::builtin_interfaces::Time;
-use balancebot_msgs::{AppliedDisturbance, VoltageCommand};
 use disturbance::Injected;
-use plant_sim::PlantInput;
 use plant_sim::simulator::Simulator;
 use plant_sim::trajectory::{Sample, Trajectory};
-use rosnode::LogLevel;
-use rosnode::StopFlag;
+use plant_sim::{PlantInput, State};
+use rosnode::rt::{Periodic, TimingReport, monotonic_ns};
+use rosnode::{LogLevel, StopFlag, Waiter};
+use std::sync::Mutex;
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::thread::Thread;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// A change of a watchdog's verdict, to be logged once.
@@ -77,51 +89,85 @@ impl<T: Clone> Watchdog<T> {
     }
 }
 
-/// Deadline bookkeeping of a fixed-rate loop: which cycle is due, and how many were missed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Cadence {
-    start: Instant,
-    period: Duration,
-    cycle: u64,
-    missed: u64,
+/// The newest input of one kind and when the I/O thread took it, for the loop thread. The
+/// loop only ever `try_lock`s: if the I/O thread holds the lock that instant, the value is
+/// read a cycle later; the loop never waits for it.
+pub struct Mailbox<T> {
+    slot: Mutex<Option<(T, Instant)>>,
 }
 
-impl Cadence {
-    pub fn new(start: Instant, period: Duration) -> Self {
-        Cadence {
-            start,
-            period,
-            cycle: 0,
-            missed: 0,
+impl<T: Copy> Default for Mailbox<T> {
+    fn default() -> Self {
+        Mailbox {
+            slot: Mutex::new(None),
+        }
+    }
+}
+
+impl<T: Copy> Mailbox<T> {
+    /// Replaces the value (the I/O thread).
+    pub fn put(&self, value: T, received: Instant) {
+        if let Ok(mut slot) = self.slot.lock() {
+            *slot = Some((value, received));
         }
     }
 
-    /// The deadline of the current cycle.
-    pub fn deadline(&self) -> Instant {
-        let offset_ns = (self.period.as_nanos() as u64).saturating_mul(self.cycle);
-        self.start + Duration::from_nanos(offset_ns)
-    }
-
-    pub fn cycle(&self) -> u64 {
-        self.cycle
-    }
-
-    pub fn missed(&self) -> u64 {
-        self.missed
-    }
-
-    /// Moves on to the next deadline after `now`; returns how many periods that skipped
-    /// (1 when on time, more when deadlines were missed).
-    pub fn advance(&mut self, now: Instant) -> u64 {
-        let elapsed = now.saturating_duration_since(self.start);
-        let due = (elapsed.as_nanos() / self.period.as_nanos().max(1)) as u64 + 1;
-        let next = due.max(self.cycle + 1);
-        let skipped = next - self.cycle;
-        self.missed += skipped - 1;
-        self.cycle = next;
-        skipped
+    /// The value put since the last take, if any and if the lock is free (the loop thread).
+    pub fn try_take(&self) -> Option<(T, Instant)> {
+        self.slot.try_lock().ok().and_then(|mut slot| slot.take())
     }
 }
+
+/// A voltage command as the loop needs it (no strings: nothing to allocate).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CommandIn {
+    pub voltage_v: f64,
+    pub saturated: bool,
+}
+
+/// A disturbance as the loop needs it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DisturbanceIn {
+    pub injected: Injected,
+    pub value: f64,
+}
+
+/// What the loop thread tells the I/O thread.
+#[derive(Clone, Copy, Debug)]
+enum FromLoop {
+    /// Publish this state (`accel`: the axle acceleration for the IMU).
+    Publish {
+        state: State,
+        accel_m_s2: f64,
+        stamp: Time,
+    },
+    /// A trajectory row (only when recording).
+    Row(Sample),
+    /// The first command arrived: the loop is connected.
+    Connected,
+    Expired {
+        commands: bool,
+        age_s: f64,
+    },
+    CommandsResumed,
+    NonFiniteInput {
+        voltage_v: f64,
+    },
+    /// The loop has ended (its summary is its thread's result).
+    Finished,
+}
+
+/// How the loop thread's run went.
+struct LoopResult {
+    /// `None`: stopped before the first command.
+    timing: Option<(Periodic, f64, f64)>,
+    held_s: f64,
+    channel_full: u64,
+}
+
+/// Capacity of the loop → I/O channel: 4 s of states at 1 kHz (with rows) before the loop
+/// starts dropping them (counted) rather than waiting.
+const CHANNEL_CAPACITY: usize = 8192;
 
 /// Runs the realtime loop until `duration_s` (0 = forever) or a stop request.
 pub fn run(
@@ -131,61 +177,209 @@ pub fn run(
     record: bool,
     stop: &StopFlag,
 ) -> Outcome {
-    let period = Duration::from_secs_f64(run_config.control_period_s);
-    let timeout = Duration::from_secs_f64(run_config.command_timeout_s);
-    let start_plant_s = simulator.time_s();
-    let mut commands: Watchdog<VoltageCommand> = Watchdog::new(timeout);
-    let mut disturbances: Watchdog<AppliedDisturbance> = Watchdog::new(timeout);
-    let mut held_input = PlantInput::default();
+    let (to_io, from_loop) = std::sync::mpsc::sync_channel::<FromLoop>(CHANNEL_CAPACITY);
+    let commands: Mailbox<CommandIn> = Mailbox::default();
+    let disturbances: Mailbox<DisturbanceIn> = Mailbox::default();
+    let io_thread = std::thread::current();
     let mut trajectory = Trajectory::default();
-    let mut commands_expired = false;
-    let hold_started = Instant::now();
-    let Some(first_command) = hold_initial_state(shell, simulator, period, stop) else {
+    let started = Instant::now();
+    let result = std::thread::scope(|scope| {
+        let loop_thread = std::thread::Builder::new()
+            .name("plant_sim loop".to_string())
+            .spawn_scoped(scope, || {
+                let channel = LoopChannel {
+                    sender: to_io,
+                    io_thread,
+                    full: 0,
+                };
+                run_loop(
+                    simulator,
+                    run_config,
+                    record,
+                    stop,
+                    channel,
+                    &commands,
+                    &disturbances,
+                )
+            })
+            .expect("starting the plant's loop thread");
+        io_loop(
+            shell,
+            &from_loop,
+            &commands,
+            &disturbances,
+            &mut trajectory,
+            &loop_thread,
+            run_config,
+        );
+        loop_thread.join()
+    });
+    let result = match result {
+        Ok(result) => result,
+        Err(_) => {
+            return Outcome {
+                trajectory,
+                summary: "plant_sim realtime: the loop thread panicked".to_string(),
+                error: Some("the realtime loop thread panicked".to_string()),
+            };
+        }
+    };
+    let Some((periodic, sim_s, wall_s)) = result.timing else {
         return Outcome {
             trajectory,
             summary: format!(
                 "plant_sim realtime: never connected (initial state held {:.3} s, no voltage command arrived)",
-                hold_started.elapsed().as_secs_f64()
+                started.elapsed().as_secs_f64()
             ),
             error: None,
         };
     };
-    // The plant's time 0 is now, at its first command; stamps advance with the plant from
-    // this system time (later than every stamp of the hold).
-    let start_epoch_s = epoch_s();
-    let started = Instant::now();
-    let held_s = (started - hold_started).as_secs_f64();
-    commands.receive(first_command, started);
-    let mut cadence = Cadence::new(started, period);
-    shell.log(
-        LogLevel::Info,
-        &format!(
-            "realtime: period {} s, watchdog {} s, {}",
-            run_config.control_period_s,
-            run_config.command_timeout_s,
-            if run_config.duration_s > 0.0 {
-                format!("for {} s", run_config.duration_s)
-            } else {
-                "until stopped".to_string()
-            }
-        ),
+    let report = TimingReport {
+        node: shell.node_name().to_string(),
+        options: run_config.realtime_options().describe(),
+        cycles: periodic.cycle(),
+        missed: periodic.missed(),
+        wake_latency: periodic.wake_latency().summary(),
+        other: Vec::new(),
+        publishers: shell.publish_stats().to_vec(),
+        wake_histogram_us: periodic.wake_latency().nonzero_buckets_us(),
+        late_wakeups: periodic.stalls().events().to_vec(),
+    };
+    let mut summary = format!(
+        "plant_sim realtime: {} cycles ({sim_s:.3} s plant time) in {wall_s:.3} s wall, real-time factor {:.3}, {} missed deadlines; wake-up latency {}; longest publish {:.3} ms (longest that waited in DDS {:.3} ms), {} dropped; initial state held {:.3} s until the first command",
+        periodic.cycle(),
+        sim_s / wall_s.max(1e-9),
+        periodic.missed(),
+        report.wake_latency,
+        report.longest_publish_us() / 1e3,
+        report.longest_blocked_publish_us() / 1e3,
+        report.dropped(),
+        result.held_s,
     );
-    while !stop.is_set() {
-        let plant_time_s = simulator.time_s() - start_plant_s;
-        if run_config.duration_s > 0.0 && plant_time_s >= run_config.duration_s - 1e-12 {
-            break;
-        }
-        let state = simulator.state();
-        let stamp = Time::from_secs_f64(start_epoch_s + plant_time_s).unwrap_or_default();
-        shell.publish_step(simulator, &state, &held_input, stamp);
+    if result.channel_full > 0 {
+        summary.push_str(&format!(
+            "; {} states not handed to the I/O thread (its queue was full)",
+            result.channel_full
+        ));
+    }
+    rosnode::outln!("{}", report.line());
+    Outcome {
+        trajectory,
+        summary,
+        error: None,
+    }
+}
 
-        let now = Instant::now();
-        for command in shell.take_commands(None) {
-            commands.receive(command, now);
+/// The loop thread's end of the channel: sends never wait (a full queue drops, counted) and
+/// wake the I/O thread.
+struct LoopChannel {
+    sender: SyncSender<FromLoop>,
+    io_thread: Thread,
+    full: u64,
+}
+
+impl LoopChannel {
+    fn send(&mut self, message: FromLoop) {
+        match self.sender.try_send(message) {
+            Ok(()) => self.io_thread.unpark(),
+            Err(TrySendError::Full(_)) => self.full += 1,
+            Err(TrySendError::Disconnected(_)) => {}
         }
-        for disturbance in shell.take_disturbances(None) {
+    }
+}
+
+/// The I/O thread: publishes what the loop hands over, takes the inputs into the mailboxes,
+/// logs; returns once the loop thread has finished.
+fn io_loop(
+    shell: &mut Shell,
+    from_loop: &Receiver<FromLoop>,
+    commands: &Mailbox<CommandIn>,
+    disturbances: &Mailbox<DisturbanceIn>,
+    trajectory: &mut Trajectory,
+    loop_thread: &std::thread::ScopedJoinHandle<'_, LoopResult>,
+    run_config: &RunConfig,
+) {
+    let waiter = Waiter::new();
+    let mut logged_start = false;
+    loop {
+        let mut finished = false;
+        while let Ok(message) = from_loop.try_recv() {
+            match message {
+                FromLoop::Publish {
+                    state,
+                    accel_m_s2,
+                    stamp,
+                } => {
+                    shell.publish_clock_and_state(&state, stamp);
+                    shell.publish_sensor_messages(&state, accel_m_s2, stamp);
+                }
+                FromLoop::Row(sample) => trajectory.samples.push(sample),
+                FromLoop::Connected => {
+                    shell.announce_ready();
+                    if !logged_start {
+                        logged_start = true;
+                        shell.log(
+                            LogLevel::Info,
+                            &format!(
+                                "realtime: period {} s, watchdog {} s, {}; {}",
+                                run_config.control_period_s,
+                                run_config.command_timeout_s,
+                                if run_config.duration_s > 0.0 {
+                                    format!("for {} s", run_config.duration_s)
+                                } else {
+                                    "until stopped".to_string()
+                                },
+                                run_config.realtime_options().describe()
+                            ),
+                        );
+                    }
+                }
+                FromLoop::Expired {
+                    commands: true,
+                    age_s,
+                } => shell.log(
+                    LogLevel::Warn,
+                    &format!(
+                        "watchdog: no command for {:.0} ms, voltage zeroed",
+                        age_s * 1e3
+                    ),
+                ),
+                FromLoop::Expired {
+                    commands: false,
+                    age_s,
+                } => shell.log(
+                    LogLevel::Info,
+                    &format!(
+                        "no disturbance for {:.0} ms: disturbance zeroed",
+                        age_s * 1e3
+                    ),
+                ),
+                FromLoop::CommandsResumed => shell.log(LogLevel::Info, "commands resumed"),
+                FromLoop::NonFiniteInput { voltage_v } => shell.log(
+                    LogLevel::Warn,
+                    &format!(
+                        "non-finite input (voltage command {voltage_v}) rejected by the plant, zero applied"
+                    ),
+                ),
+                FromLoop::Finished => finished = true,
+            }
+        }
+        if finished || loop_thread.is_finished() {
+            return;
+        }
+        let now = Instant::now();
+        if let Some(command) = shell.take_commands(Some(&waiter)).last() {
+            commands.put(
+                CommandIn {
+                    voltage_v: command.voltage,
+                    saturated: command.saturated,
+                },
+                now,
+            );
+        }
+        for disturbance in shell.take_disturbances(Some(&waiter)) {
             if disturbance_is_finite(&disturbance) {
-                disturbances.receive(disturbance, now);
+                disturbances.put(disturbance_in(&disturbance), now);
             } else {
                 shell.log(
                     LogLevel::Warn,
@@ -193,92 +387,148 @@ pub fn run(
                 );
             }
         }
-        let (command, command_change) = commands.poll(now);
+        // Woken by the loop's next state or by a DDS sample; the timeout only bounds how long
+        // a stopped loop thread goes unnoticed.
+        waiter.park_until(Instant::now() + IO_WAIT_LIMIT);
+    }
+}
+
+/// Longest park of the I/O thread between looks at the loop thread.
+const IO_WAIT_LIMIT: Duration = Duration::from_millis(20);
+
+fn disturbance_in(d: &AppliedDisturbance) -> DisturbanceIn {
+    DisturbanceIn {
+        injected: Injected {
+            input: PlantInput {
+                voltage_v: d.voltage,
+                body_force_n: d.body_force,
+                pitch_torque_n_m: d.pitch_torque,
+            },
+            position_reference_offset_m: d.position_offset,
+        },
+        value: d.value,
+    }
+}
+
+/// The loop thread: the hold, then the fixed-rate loop. Allocation-free after start.
+fn run_loop(
+    simulator: &mut Simulator,
+    run_config: &RunConfig,
+    record: bool,
+    stop: &StopFlag,
+    mut channel: LoopChannel,
+    commands: &Mailbox<CommandIn>,
+    disturbances: &Mailbox<DisturbanceIn>,
+) -> LoopResult {
+    let period_ns = (run_config.control_period_s * 1e9).round() as u64;
+    let spin_ns = run_config.realtime_options().spin_ns();
+    let timeout = Duration::from_secs_f64(run_config.command_timeout_s);
+    let hold_started = Instant::now();
+    rosnode::rt::mark_loop_thread(true);
+    let first_command =
+        hold_initial_state(simulator, period_ns, spin_ns, stop, &mut channel, commands);
+    let held_s = hold_started.elapsed().as_secs_f64();
+    let Some(first_command) = first_command else {
+        channel.send(FromLoop::Finished);
+        return LoopResult {
+            timing: None,
+            held_s,
+            channel_full: channel.full,
+        };
+    };
+    channel.send(FromLoop::Connected);
+    let start_plant_s = simulator.time_s();
+    let mut command_watchdog: Watchdog<CommandIn> = Watchdog::new(timeout);
+    let mut disturbance_watchdog: Watchdog<DisturbanceIn> = Watchdog::new(timeout);
+    let mut held_input = PlantInput::default();
+    let mut commands_expired = false;
+    // The plant's time 0 is now, at its first command; stamps advance with the plant from
+    // this system time (later than every stamp of the hold).
+    let start_epoch_s = epoch_s();
+    let started = Instant::now();
+    command_watchdog.receive(first_command, started);
+    let mut periodic = Periodic::new(monotonic_ns(), period_ns, spin_ns);
+    while !stop.is_set() {
+        let plant_time_s = simulator.time_s() - start_plant_s;
+        if run_config.duration_s > 0.0 && plant_time_s >= run_config.duration_s - 1e-12 {
+            break;
+        }
+        let state = simulator.state();
+        let stamp = Time::from_secs_f64(start_epoch_s + plant_time_s).unwrap_or_default();
+        let accel_m_s2 = outputs::axle_acceleration_m_s2(simulator, &state, &held_input);
+        channel.send(FromLoop::Publish {
+            state,
+            accel_m_s2,
+            stamp,
+        });
+
+        let now = Instant::now();
+        if let Some((command, received)) = commands.try_take() {
+            command_watchdog.receive(command, received);
+        }
+        if let Some((disturbance, received)) = disturbances.try_take() {
+            disturbance_watchdog.receive(disturbance, received);
+        }
+        let (command, command_change) = command_watchdog.poll(now);
         match command_change {
             Some(Transition::Expired { age_s }) => {
                 commands_expired = true;
-                shell.log(
-                    LogLevel::Warn,
-                    &format!(
-                        "watchdog: no command for {:.0} ms, voltage zeroed",
-                        age_s * 1e3
-                    ),
-                );
+                channel.send(FromLoop::Expired {
+                    commands: true,
+                    age_s,
+                });
             }
             // The first command is announced by the ready line, not as a resumption.
             Some(Transition::Resumed) if commands_expired => {
-                shell.log(LogLevel::Info, "commands resumed");
+                channel.send(FromLoop::CommandsResumed);
             }
             _ => {}
         }
-        let (disturbance, disturbance_change) = disturbances.poll(now);
+        let (disturbance, disturbance_change) = disturbance_watchdog.poll(now);
         if let Some(Transition::Expired { age_s }) = disturbance_change {
-            shell.log(
-                LogLevel::Info,
-                &format!(
-                    "no disturbance for {:.0} ms: disturbance zeroed",
-                    age_s * 1e3
-                ),
-            );
+            channel.send(FromLoop::Expired {
+                commands: false,
+                age_s,
+            });
         }
-        let injected = disturbance
-            .as_ref()
-            .map(|d| Injected {
-                input: PlantInput {
-                    voltage_v: d.voltage,
-                    body_force_n: d.body_force,
-                    pitch_torque_n_m: d.pitch_torque,
-                },
-                position_reference_offset_m: d.position_offset,
-            })
-            .unwrap_or_default();
-        let commanded_voltage_v = command.as_ref().map(|c| c.voltage).unwrap_or(0.0);
+        let injected = disturbance.map(|d| d.injected).unwrap_or_default();
+        let commanded_voltage_v = command.map(|c| c.voltage_v).unwrap_or(0.0);
         let input = injected.applied_to(PlantInput {
             voltage_v: commanded_voltage_v,
             ..PlantInput::default()
         });
 
-        let skipped = cadence.advance(Instant::now());
+        let skipped = periodic.advance(monotonic_ns());
         let report = simulator.advance(input, skipped as f64 * run_config.control_period_s);
         held_input = report.applied_input;
         if report.rejected_non_finite_input {
-            shell.log(
-                LogLevel::Warn,
-                &format!(
-                    "non-finite input (voltage command {commanded_voltage_v}) rejected by the plant, zero applied"
-                ),
-            );
+            channel.send(FromLoop::NonFiniteInput {
+                voltage_v: commanded_voltage_v,
+            });
         }
         if record {
-            trajectory.samples.push(Sample {
+            channel.send(FromLoop::Row(Sample {
                 time_s: plant_time_s,
                 state,
                 commanded_voltage_v,
                 applied_voltage_v: report.applied_voltage_v,
-                disturbance: disturbance.as_ref().map(|d| d.value).unwrap_or(0.0),
-                controller_saturated: command.as_ref().is_some_and(|c| c.saturated),
+                disturbance: disturbance.map(|d| d.value).unwrap_or(0.0),
+                controller_saturated: command.is_some_and(|c| c.saturated),
                 plant_saturated: report.saturated,
                 rejected_non_finite_input: report.rejected_non_finite_input,
-            });
+            }));
         }
-        let deadline = cadence.deadline();
-        let now = Instant::now();
-        if deadline > now {
-            std::thread::sleep(deadline - now);
-        }
+        // A signal ends the sleep early: look at the stop flag, then wait on.
+        while periodic.wait().is_none() && !stop.is_set() {}
     }
     let wall_s = started.elapsed().as_secs_f64();
     let sim_s = simulator.time_s() - start_plant_s;
-    let summary = format!(
-        "plant_sim realtime: {} cycles ({sim_s:.3} s plant time) in {wall_s:.3} s wall, real-time factor {:.3}, {} missed deadlines; initial state held {held_s:.3} s until the first command",
-        cadence.cycle(),
-        sim_s / wall_s.max(1e-9),
-        cadence.missed()
-    );
-    Outcome {
-        trajectory,
-        summary,
-        error: None,
+    rosnode::rt::mark_loop_thread(false);
+    channel.send(FromLoop::Finished);
+    LoopResult {
+        timing: Some((periodic, sim_s, wall_s)),
+        held_s,
+        channel_full: channel.full,
     }
 }
 
@@ -290,30 +540,32 @@ fn epoch_s() -> f64 {
 }
 
 /// Publishes the initial state every period, with the wall clock's stamps and without
-/// integrating, until the first voltage command arrives (returned; the ready line is printed
-/// then), or `None` on a stop request. Without the hold a tilted start would fall during
-/// discovery, before any controller could answer.
+/// integrating, until the first voltage command arrives (returned), or `None` on a stop
+/// request. Without the hold a tilted start would fall during discovery, before any controller
+/// could answer.
 fn hold_initial_state(
-    shell: &mut Shell,
     simulator: &Simulator,
-    period: Duration,
+    period_ns: u64,
+    spin_ns: u64,
     stop: &StopFlag,
-) -> Option<VoltageCommand> {
+    channel: &mut LoopChannel,
+    commands: &Mailbox<CommandIn>,
+) -> Option<CommandIn> {
     let state = simulator.state();
-    let mut cadence = Cadence::new(Instant::now(), period);
+    let accel_m_s2 = outputs::axle_acceleration_m_s2(simulator, &state, &PlantInput::default());
+    let mut periodic = Periodic::new(monotonic_ns(), period_ns, spin_ns);
     while !stop.is_set() {
         let stamp = Time::from_secs_f64(epoch_s()).unwrap_or_default();
-        shell.publish_step(simulator, &state, &PlantInput::default(), stamp);
-        if let Some(command) = shell.take_commands(None).pop() {
-            shell.announce_ready();
+        channel.send(FromLoop::Publish {
+            state,
+            accel_m_s2,
+            stamp,
+        });
+        if let Some((command, _)) = commands.try_take() {
             return Some(command);
         }
-        cadence.advance(Instant::now());
-        let deadline = cadence.deadline();
-        let now = Instant::now();
-        if deadline > now {
-            std::thread::sleep(deadline - now);
-        }
+        periodic.advance(monotonic_ns());
+        while periodic.wait().is_none() && !stop.is_set() {}
     }
     None
 }
@@ -346,23 +598,5 @@ mod tests {
             watchdog.poll(t0 + ms(80)),
             (Some(-2.0), Some(Transition::Resumed))
         );
-    }
-
-    #[test]
-    fn cadence_counts_missed_deadlines() {
-        let t0 = Instant::now();
-        let period = Duration::from_millis(1);
-        let mut cadence = Cadence::new(t0, period);
-        assert_eq!(cadence.deadline(), t0);
-        // On time: half a period into cycle 0.
-        assert_eq!(cadence.advance(t0 + Duration::from_micros(500)), 1);
-        assert_eq!(cadence.deadline(), t0 + period);
-        // Woke at 3.2 periods: cycles 1..3 are gone, two of them missed.
-        assert_eq!(cadence.advance(t0 + Duration::from_micros(3200)), 3);
-        assert_eq!(cadence.cycle(), 4);
-        assert_eq!(cadence.missed(), 2);
-        // Early wake-ups never move backwards.
-        assert_eq!(cadence.advance(t0), 1);
-        assert_eq!(cadence.cycle(), 5);
     }
 }

@@ -7,11 +7,13 @@ use balancebot_msgs::sensor_msgs::{Imu, JointState};
 use balancebot_msgs::{AppliedDisturbance, StateEstimate, VoltageCommand};
 use plant_sim::simulator::Simulator;
 use plant_sim::{PlantInput, State};
+use rosnode::rt::PublishStats;
 use rosnode::topics::{
     CLOCK, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
 use rosnode::{
-    LogLevel, NodeError, PublishFailures, Publisher, RosNode, Subscription, Waiter, drain, qos,
+    LogLevel, LoopPublisher, NodeError, PublishFailures, Publisher, RosNode, Subscription, Waiter,
+    drain, qos,
 };
 use std::io::Write as _;
 
@@ -27,9 +29,9 @@ pub struct Shell {
     node: RosNode,
     /// Only in lockstep: in realtime the wall clock is the ROS clock, nobody publishes `clock`.
     clock: Option<Publisher<Clock>>,
-    state: Publisher<StateEstimate>,
-    imu: Publisher<Imu>,
-    joint_states: Publisher<JointState>,
+    state: LoopPublisher<StateEstimate>,
+    imu: LoopPublisher<Imu>,
+    joint_states: LoopPublisher<JointState>,
     commands: Subscription<VoltageCommand>,
     disturbances: Subscription<AppliedDisturbance>,
     constants: PlantConstants,
@@ -56,9 +58,9 @@ impl Shell {
         };
         Ok(Shell {
             clock,
-            state: node.publisher(STATE, qos::reliable())?,
-            imu: node.publisher(IMU, qos::sensor_data())?,
-            joint_states: node.publisher(JOINT_STATES, qos::sensor_data())?,
+            state: node.loop_publisher(STATE, qos::reliable())?,
+            imu: node.loop_publisher(IMU, qos::sensor_data())?,
+            joint_states: node.loop_publisher(JOINT_STATES, qos::sensor_data())?,
             commands: node.subscription(VOLTAGE_COMMAND, qos::reliable())?,
             disturbances: node.subscription(DISTURBANCE, qos::disturbance())?,
             node,
@@ -109,13 +111,16 @@ impl Shell {
         stamp: Time,
     ) {
         let accel = outputs::axle_acceleration_m_s2(simulator, state, held_input);
-        let imu = outputs::imu(state, accel, self.constants.gravity_m_s2, stamp);
-        let imu_result = self.imu.publish(imu);
-        self.publish_failures.check(&self.node, IMU, imu_result);
+        self.publish_sensor_messages(state, accel, stamp);
+    }
+
+    /// `imu` and `joint_states` for `state` at `stamp` with the axle acceleration `accel`
+    /// already computed (the realtime loop computes it on its own thread).
+    pub fn publish_sensor_messages(&mut self, state: &State, accel_m_s2: f64, stamp: Time) {
+        let imu = outputs::imu(state, accel_m_s2, self.constants.gravity_m_s2, stamp);
+        self.imu.publish_logged(&self.node, imu);
         let joints = outputs::joint_states(state, self.constants.wheel_radius_m, stamp);
-        let joints_result = self.joint_states.publish(joints);
-        self.publish_failures
-            .check(&self.node, JOINT_STATES, joints_result);
+        self.joint_states.publish_logged(&self.node, joints);
     }
 
     /// `state` first, then `clock` (when this node publishes it): the controller's answer to
@@ -123,16 +128,43 @@ impl Shell {
     /// order changes no data, because every answer is matched by its stamp (see the lockstep
     /// contract in `rosnode::topics`).
     pub fn publish_clock_and_state(&mut self, state: &State, stamp: Time) {
-        let result = self.state.publish(outputs::state_estimate(state, stamp));
-        self.publish_failures.check(&self.node, STATE, result);
+        self.state
+            .publish_logged(&self.node, outputs::state_estimate(state, stamp));
         if let Some(clock) = &self.clock {
             let result = clock.publish(Clock { clock: stamp });
             self.publish_failures.check(&self.node, CLOCK, result);
         }
     }
 
+    /// Samples not sent: full send windows (drops) and failures, over every publisher.
     pub fn publish_failures(&self) -> u64 {
         self.publish_failures.count()
+            + self
+                .publish_stats()
+                .iter()
+                .map(|s| s.dropped + s.failed)
+                .sum::<u64>()
+    }
+
+    /// How each loop publisher's calls went (timed).
+    pub fn publish_stats(&self) -> [PublishStats; 3] {
+        [
+            self.state.stats().clone(),
+            self.imu.stats().clone(),
+            self.joint_states.stats().clone(),
+        ]
+    }
+
+    /// Times every loop publish (on by default; lockstep turns it off: no deadline to keep).
+    pub fn set_publish_timing(&mut self, on: bool) {
+        self.state.set_timed(on);
+        self.imu.set_timed(on);
+        self.joint_states.set_timed(on);
+    }
+
+    /// The node's name.
+    pub fn node_name(&self) -> &str {
+        self.node.name()
     }
 
     /// Every voltage command waiting now, oldest first; undecodable ones are logged and dropped.

@@ -14,6 +14,7 @@ pub mod discovery;
 pub mod names;
 mod node;
 pub mod qos;
+pub mod rt;
 pub mod signals;
 pub mod throttle;
 pub mod topics;
@@ -22,7 +23,10 @@ mod wait;
 pub use args::{ArgsError, ParamOverride, Remap, RosArgs};
 pub use discovery::{DdsConfig, DiscoveryRange, EnvError};
 pub use names::NameError;
-pub use node::{NodeError, NodeSetup, PublishFailures, RosNode, ServiceFraming, load_parameters};
+pub use node::{
+    LoopPublisher, NodeError, NodeSetup, PublishFailures, Published, RosNode, ServiceFraming,
+    load_parameters,
+};
 pub use ros2_client::log::LogLevel;
 pub use ros2_client::{Client, Publisher, Server, Subscription};
 pub use signals::{StopFlag, stop_flag};

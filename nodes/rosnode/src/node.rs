@@ -5,14 +5,16 @@ use crate::args::{ArgsError, Remap, RosArgs};
 use crate::console;
 use crate::discovery::{DdsConfig, EnvError};
 use crate::names::{self, NameError};
+use crate::rt::{PublishStats, monotonic_ns, voluntary_switches};
 use crate::throttle::LogThrottle;
 use balancebot_msgs::{RosMessage, RosService};
 use params::{ConfigError, ParameterSet, Validate};
+use ros2_client::dds::rustdds::{QosPolicies, QosPolicyBuilder, TopicKind, policy};
 use ros2_client::log::LogLevel;
 use ros2_client::rosout::RosoutRaw;
 use ros2_client::{
     Client, Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Server,
-    ServiceMapping, Subscription,
+    ServiceMapping, Subscription, WriteError,
 };
 use serde::de::DeserializeOwned;
 use std::fmt;
@@ -267,20 +269,62 @@ impl RosNode {
         Name::parse(&resolved).map_err(|e| NodeError::Name(NameError(format!("{resolved}: {e:?}"))))
     }
 
-    /// A publisher of `M` on topic `name` (resolved; DDS topic `rt/…`).
+    /// A publisher of `M` on topic `name` (resolved; DDS topic `rt/…`). A reliable one gets a
+    /// send window of [`crate::qos::RELIABLE_SEND_WINDOW`] samples (RustDDS takes it from the
+    /// topic's resource limits, which ros2-client's profile cannot carry), so that a reader
+    /// which stopped acknowledging does not fill it before its lease ends (`qos` module docs).
     pub fn publisher<M: RosMessage>(
         &mut self,
         name: &str,
         qos: QosProfile,
     ) -> Result<Publisher<M>, NodeError> {
         let topic_name = self.ros_name(name)?;
-        let topic = self
-            .node
-            .create_topic(&topic_name, M::message_type_name(), &qos)
-            .map_err(dds("creating the topic"))?;
+        let topic = match qos.reliability {
+            ros2_client::qos::Reliability::Reliable { .. }
+                if !crate::qos::legacy_blocking_publish() =>
+            {
+                let window = crate::qos::RELIABLE_SEND_WINDOW;
+                let dds_qos = QosPolicies::from(&qos).modify_by(
+                    &QosPolicyBuilder::new()
+                        .resource_limits(policy::ResourceLimits {
+                            max_samples: window,
+                            max_instances: 1,
+                            max_samples_per_instance: window,
+                        })
+                        .build(),
+                );
+                self.context
+                    .domain_participant()
+                    .create_topic(
+                        format!("rt{}", self.resolve(name)?),
+                        M::message_type_name().dds_msg_type(),
+                        &dds_qos,
+                        TopicKind::NoKey,
+                    )
+                    .map_err(dds("creating the topic"))?
+            }
+            _ => self
+                .node
+                .create_topic(&topic_name, M::message_type_name(), &qos)
+                .map_err(dds("creating the topic"))?,
+        };
         self.node
             .create_publisher::<M>(&topic, Some(qos))
             .map_err(dds("creating the publisher"))
+    }
+
+    /// [`RosNode::publisher`] with every call timed ([`LoopPublisher`]): the publishers of a
+    /// node's loop.
+    pub fn loop_publisher<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<LoopPublisher<M>, NodeError> {
+        Ok(LoopPublisher {
+            publisher: self.publisher(name, qos)?,
+            stats: PublishStats::new(name),
+            timed: true,
+        })
     }
 
     /// A subscription to `M` on topic `name`; a malformed sample comes out of `take` as an error.
@@ -443,6 +487,100 @@ impl PublishFailures {
 
     pub fn count(&self) -> u64 {
         self.count
+    }
+}
+
+/// A loop's publisher: [`Publisher::publish`] timed. Each call's wall time is recorded, and
+/// whether the thread gave the processor away during it (a voluntary context switch: the call
+/// waited inside DDS, a code stall) or not (it was only preempted, or the machine stopped it:
+/// a machine stall). A full send window (`WouldBlock`) is a drop: counted, the first logged.
+pub struct LoopPublisher<M: serde::Serialize> {
+    publisher: Publisher<M>,
+    stats: PublishStats,
+    timed: bool,
+}
+
+/// How one [`LoopPublisher::publish`] went.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Published {
+    Sent,
+    /// The send window was full: the sample went to nobody.
+    Dropped,
+    Failed,
+}
+
+impl<M: serde::Serialize> LoopPublisher<M> {
+    pub fn publish(&mut self, message: M) -> Published {
+        let result = if self.timed {
+            let switches = voluntary_switches();
+            let started = monotonic_ns();
+            let result = self.publisher.publish(message);
+            let elapsed = monotonic_ns().saturating_sub(started);
+            let blocked = voluntary_switches() != switches;
+            self.stats.record_at(started, elapsed, blocked);
+            result
+        } else {
+            self.stats.calls += 1;
+            self.publisher.publish(message)
+        };
+        match result {
+            Ok(()) => Published::Sent,
+            Err(WriteError::WouldBlock { .. }) => {
+                self.stats.dropped += 1;
+                Published::Dropped
+            }
+            Err(_) => {
+                self.stats.failed += 1;
+                Published::Failed
+            }
+        }
+    }
+
+    /// [`LoopPublisher::publish`], logging the first drop and the first failure on `node`.
+    pub fn publish_logged(&mut self, node: &RosNode, message: M) -> Published {
+        let outcome = self.publish(message);
+        let first = match outcome {
+            Published::Sent => false,
+            Published::Dropped => self.stats.dropped == 1,
+            Published::Failed => self.stats.failed == 1,
+        };
+        if first {
+            node.log(
+                LogLevel::Warn,
+                &format!(
+                    "publishing {}: {} (further ones are counted)",
+                    self.stats.topic,
+                    if outcome == Published::Dropped {
+                        "the reliable send window is full (a reader stopped acknowledging): sample dropped"
+                    } else {
+                        "failed"
+                    }
+                ),
+            );
+        }
+        outcome
+    }
+
+    pub fn stats(&self) -> &PublishStats {
+        &self.stats
+    }
+
+    /// Reserves the stats' buffers now, so that a later slow call does not allocate.
+    pub fn reserve_stats(&mut self) {
+        self.stats
+            .slow_calls
+            .reserve_exact(crate::rt::STALL_LOG_CAPACITY);
+    }
+
+    /// Whether calls are timed (two `getrusage` and two clock reads each; on by default). A
+    /// lockstep loop, which has no deadline, turns it off.
+    pub fn set_timed(&mut self, timed: bool) {
+        self.timed = timed;
+    }
+
+    /// The publisher itself (untimed).
+    pub fn inner(&self) -> &Publisher<M> {
+        &self.publisher
     }
 }
 

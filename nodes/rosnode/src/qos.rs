@@ -1,5 +1,18 @@
 //! The QoS profiles of balancebot's topics; both sides of a topic use the same one explicitly,
 //! because ros2-client's defaults differ from rclcpp's.
+//!
+//! # Publishing never waits
+//! Every reliable profile here is `WhenFull::Fail`: a publish whose reliable send window is
+//! full returns `WouldBlock` at once (the node counts it as a drop) instead of waiting for
+//! acknowledgements (ros2-client's default waits 100 ms, and a subscriber that was SIGKILLed
+//! or left the network never acknowledges: that stalled the control loops). RustDDS 0.15.1
+//! keeps one send window per writer for all its reliable readers, of `max_samples` of the
+//! writer's resource limits (default 8192), and a reader that stopped acknowledging holds
+//! it until its participant's lease runs out (50 s for a RustDDS peer, 20 s Fast DDS, 10 s
+//! Cyclone DDS). So [`crate::RosNode::publisher`] gives every reliable writer a window of
+//! [`RELIABLE_SEND_WINDOW`] samples: 65 s at 1 kHz, longer than any of those leases, so the
+//! window of a 1 kHz topic never fills before a dead reader is dropped and its live readers
+//! keep getting every sample (`msgs/src/topics.rs` and docs/deployment.md say the same).
 
 use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -12,11 +25,28 @@ pub fn sensor_data() -> QosProfile {
         .durability(Durability::Volatile)
 }
 
+/// `BALANCEBOT_RELIABLE_PUBLISH=wait` in the environment restores ros2-client's default for
+/// every reliable writer (wait up to 100 ms for a full window of RustDDS's default 8192
+/// samples). Only for comparison: `tests/tests/loop_stalls.rs` fails with it, as the nodes
+/// did before.
+pub fn legacy_blocking_publish() -> bool {
+    std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref() == Ok("wait")
+}
+
+/// The reliable send window of every reliable writer a node creates, samples: how many
+/// unacknowledged samples its slowest reliable reader may owe before a publish is dropped.
+pub const RELIABLE_SEND_WINDOW: i32 = 65_536;
+
 /// Reliable, keep-last 10, volatile: state estimates, voltage commands, disturbances
-/// (rclcpp's default profile).
+/// (rclcpp's default profile). A publish never waits for a full send window (module docs).
 pub fn reliable() -> QosProfile {
+    let when_full = if legacy_blocking_publish() {
+        WhenFull::DEFAULT
+    } else {
+        WhenFull::Fail
+    };
     QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
+        .reliability_reliable(when_full)
         .history(History::KeepLast { depth: 10 })
         .durability(Durability::Volatile)
 }

@@ -16,20 +16,35 @@ use serde::de::DeserializeOwned;
 use std::marker::PhantomData;
 use std::pin::pin;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::task::{Context, Poll, Wake, Waker};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
-/// Wakes by unparking the thread that created it.
-struct Unpark(Thread);
+/// Wakes by unparking the thread that created it, noting when (CLOCK_MONOTONIC ns) the first
+/// wake since the waiter last looked came: when RustDDS had a sample for it.
+struct Unpark {
+    thread: Thread,
+    woken_ns: AtomicU64,
+}
+
+impl Unpark {
+    fn note_and_unpark(&self) {
+        let now = crate::rt::monotonic_ns().max(1);
+        let _ = self
+            .woken_ns
+            .compare_exchange(0, now, Ordering::AcqRel, Ordering::Relaxed);
+        self.thread.unpark();
+    }
+}
 
 impl Wake for Unpark {
     fn wake(self: Arc<Self>) {
-        self.0.unpark();
+        self.note_and_unpark();
     }
 
     fn wake_by_ref(self: &Arc<Self>) {
-        self.0.unpark();
+        self.note_and_unpark();
     }
 }
 
@@ -40,6 +55,7 @@ impl Wake for Unpark {
 /// park on it.
 pub struct Waiter {
     waker: Waker,
+    unpark: Arc<Unpark>,
     _this_thread_only: PhantomData<*const ()>,
 }
 
@@ -52,9 +68,24 @@ impl Default for Waiter {
 impl Waiter {
     /// A waiter for the calling thread.
     pub fn new() -> Waiter {
+        let unpark = Arc::new(Unpark {
+            thread: std::thread::current(),
+            woken_ns: AtomicU64::new(0),
+        });
         Waiter {
-            waker: Waker::from(Arc::new(Unpark(std::thread::current()))),
+            waker: Waker::from(Arc::clone(&unpark)),
+            unpark,
             _this_thread_only: PhantomData,
+        }
+    }
+
+    /// When (CLOCK_MONOTONIC ns, [`crate::rt::monotonic_ns`]) a subscription first woke this
+    /// waiter since the last call, i.e. when a sample became available; `None` if none did.
+    /// The time from there to the sample's handling is the loop's wake-up latency.
+    pub fn take_woken_ns(&self) -> Option<u64> {
+        match self.unpark.woken_ns.swap(0, Ordering::AcqRel) {
+            0 => None,
+            ns => Some(ns),
         }
     }
 
