@@ -424,9 +424,11 @@ fn run_loop(
     let spin_ns = run_config.realtime_options().spin_ns();
     let timeout = Duration::from_secs_f64(run_config.command_timeout_s);
     let hold_started = Instant::now();
+    // Made before the thread counts as a loop thread: the hold runs on it, and it is restarted
+    // (not made again) at the first command, so neither phase allocates.
+    let mut periodic = Periodic::new(monotonic_ns(), period_ns, spin_ns);
     rosnode::rt::mark_loop_thread(true);
-    let first_command =
-        hold_initial_state(simulator, period_ns, spin_ns, stop, &mut channel, commands);
+    let first_command = hold_initial_state(simulator, &mut periodic, stop, &mut channel, commands);
     let held_s = hold_started.elapsed().as_secs_f64();
     let Some(first_command) = first_command else {
         channel.send(FromLoop::Finished);
@@ -447,7 +449,7 @@ fn run_loop(
     let start_epoch_s = epoch_s();
     let started = Instant::now();
     command_watchdog.receive(first_command, started);
-    let mut periodic = Periodic::new(monotonic_ns(), period_ns, spin_ns);
+    periodic.restart(monotonic_ns());
     while !stop.is_set() {
         let plant_time_s = simulator.time_s() - start_plant_s;
         if run_config.duration_s > 0.0 && plant_time_s >= run_config.duration_s - 1e-12 {
@@ -545,15 +547,14 @@ fn epoch_s() -> f64 {
 /// could answer.
 fn hold_initial_state(
     simulator: &Simulator,
-    period_ns: u64,
-    spin_ns: u64,
+    periodic: &mut Periodic,
     stop: &StopFlag,
     channel: &mut LoopChannel,
     commands: &Mailbox<CommandIn>,
 ) -> Option<CommandIn> {
     let state = simulator.state();
     let accel_m_s2 = outputs::axle_acceleration_m_s2(simulator, &state, &PlantInput::default());
-    let mut periodic = Periodic::new(monotonic_ns(), period_ns, spin_ns);
+    periodic.restart(monotonic_ns());
     while !stop.is_set() {
         let stamp = Time::from_secs_f64(epoch_s()).unwrap_or_default();
         channel.send(FromLoop::Publish {

@@ -3,7 +3,7 @@
 //! (`clock_nanosleep(TIMER_ABSTIME)` with an optional spin before the deadline), a wake-up
 //! latency histogram that never allocates after it is made, and the timing report a node
 //! prints when it stops (one `balancebot-timing {json}` line on stdout; tests and the
-//! `rt_bench` benchmark read it).
+//! `rt_latency` benchmark, tests/benches/rt_latency.rs, read it).
 //!
 //! Linux only (the crate's nodes are). Everything here is allocation-free once constructed,
 //! so a loop that uses it stays allocation-free.
@@ -259,6 +259,13 @@ impl LatencyHistogram {
         }
     }
 
+    /// Empties the histogram, keeping its buckets (allocation-free).
+    pub fn clear(&mut self) {
+        self.buckets.fill(0);
+        self.count = 0;
+        self.max_ns = 0;
+    }
+
     pub fn record(&mut self, ns: u64) {
         let bucket = &mut self.buckets[Self::bucket(ns)];
         *bucket = bucket.saturating_add(1);
@@ -419,6 +426,12 @@ impl StallLog {
         &self.events[..self.len]
     }
 
+    /// Forgets every event, keeping the buffer (allocation-free).
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.total = 0;
+    }
+
     /// Events seen, including those past the capacity.
     pub fn total(&self) -> u64 {
         self.total
@@ -452,6 +465,18 @@ impl Periodic {
             wake_latency: LatencyHistogram::new(),
             stalls: StallLog::default(),
         }
+    }
+
+    /// Starts over with cycle 0 due at `start_ns`: cycles, missed deadlines, the latency
+    /// histogram and the stall log are emptied, their buffers kept, so that a loop thread can
+    /// make its `Periodic` before it starts and restart it when its loop does, allocating
+    /// nothing then.
+    pub fn restart(&mut self, start_ns: u64) {
+        self.start_ns = start_ns;
+        self.cycle = 0;
+        self.missed = 0;
+        self.wake_latency.clear();
+        self.stalls.clear();
     }
 
     pub fn deadline_ns(&self) -> u64 {
@@ -715,6 +740,11 @@ mod tests {
         assert_eq!((p.cycle(), p.missed()), (4, 2));
         assert_eq!(p.advance(0), 1);
         assert_eq!(p.cycle(), 5);
+        p.restart(100 * period);
+        assert_eq!((p.cycle(), p.missed()), (0, 0));
+        assert_eq!(p.deadline_ns(), 100 * period);
+        assert_eq!(p.advance(100 * period + 2_500_000), 3);
+        assert_eq!((p.cycle(), p.missed()), (3, 2));
     }
 
     #[test]
