@@ -15,6 +15,11 @@
 //! do not either). `mcu_emulator` plays the microcontroller, which a host's load does not touch,
 //! so it runs at SCHED_FIFO 70 (`chrt`) in every cell.
 //!
+//! Beside every node cell a *witness* thread of this process (1 kHz absolute-deadline loop at
+//! SCHED_FIFO 99) logs its own wake-ups later than 1 ms with their CLOCK_MONOTONIC times; a
+//! node's late wake-up (its timing line's `late_wakeups`) that overlaps one of them was the
+//! machine stopping everything (a VM stall), not the node. The table counts both.
+//!
 //! Rounds interleave every cell (the load's order alternates between rounds), so drift of the
 //! shared VM hits every column; each column's histograms are merged over the rounds.
 //!
@@ -29,12 +34,15 @@
 //! every way out of a cell, panics included (drop guards), and gets SIGKILL from the kernel if
 //! this process dies (PR_SET_PDEATHSIG).
 
-use rosnode::rt::TimingReport;
+use rosnode::rt::{Periodic, RealtimeOptions, StallEvent, TimingReport, monotonic_ns};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 // ---------------------------------------------------------------------------------------------
@@ -296,6 +304,71 @@ fn wait_for_line(path: &Path, prefix: &str, timeout: Duration) -> Result<(), Str
 }
 
 // ---------------------------------------------------------------------------------------------
+// The witness: is a late wake-up the node's or the machine's?
+
+/// A 1 kHz absolute-deadline loop on a thread of this process at SCHED_FIFO 99 (above every
+/// node), running beside each node cell; its wake-ups later than 1 ms, with their times on
+/// CLOCK_MONOTONIC (the clock of the nodes' `late_wakeups`), tell whether the whole machine
+/// was stopped when a node woke late (a VM stall: both late at once) or the node alone.
+/// It costs a wake-up of a few µs per ms on one core.
+struct Witness {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Vec<StallEvent>>>,
+}
+
+/// Two late wake-ups are the same stall when they overlap within this, ns.
+const SAME_STALL_SLACK_NS: u64 = 1_000_000;
+
+impl Witness {
+    fn start() -> Result<Witness, String> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("rt_latency witness".into())
+            .spawn(move || {
+                let applied = RealtimeOptions::new(99, false, 0).apply();
+                let _ = ready_tx.send(applied);
+                let mut periodic = Periodic::new(monotonic_ns() + 1_000_000, 1_000_000, 0);
+                while !flag.load(Ordering::Relaxed) {
+                    if let Some(now) = periodic.wait() {
+                        periodic.advance(now);
+                    }
+                }
+                periodic.stalls().events().to_vec()
+            })
+            .map_err(|e| format!("starting the witness thread: {e}"))?;
+        let mut witness = Witness {
+            stop,
+            thread: Some(thread),
+        };
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(witness),
+            Ok(Err(e)) => {
+                witness.finish();
+                Err(format!("witness thread: {e}"))
+            }
+            Err(_) => Err("the witness thread ended at once".into()),
+        }
+    }
+
+    /// Stops the witness; its late wake-ups (> 1 ms).
+    fn finish(&mut self) -> Vec<StallEvent> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Witness {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Histograms merged over rounds
 
 /// Wake-up latencies as (bucket lower edge µs → count) with the exact maximum, merged over the
@@ -311,6 +384,12 @@ struct Column {
     /// cyclictest: samples past its histogram's last bucket (their values are not known, only
     /// that they are ≥ the bound; the maximum is exact).
     overflow: u64,
+    /// Late wake-ups over 1 ms the node logged (`late_wakeups`, with times).
+    stalls: u64,
+    /// Those the witness was late for at the same time (the machine stalled).
+    stalls_shared: u64,
+    /// The witness's own late wake-ups over 1 ms during the cells.
+    witness_stalls: u64,
 }
 
 impl Column {
@@ -323,6 +402,16 @@ impl Column {
         self.cycles += report.cycles;
         self.missed += report.missed;
         self.runs += 1;
+    }
+
+    fn add_stalls(&mut self, report: &TimingReport, witness: &[StallEvent]) {
+        self.stalls += report.late_wakeups.len() as u64;
+        self.stalls_shared += report
+            .late_wakeups
+            .iter()
+            .filter(|e| witness.iter().any(|w| w.overlaps(e, SAME_STALL_SLACK_NS)))
+            .count() as u64;
+        self.witness_stalls += witness.len() as u64;
     }
 
     fn percentile_us(&self, p: f64) -> f64 {
@@ -404,6 +493,9 @@ fn merge(into: &mut Column, from: &Column) {
     into.missed += from.missed;
     into.overflow += from.overflow;
     into.runs += from.runs;
+    into.stalls += from.stalls;
+    into.stalls_shared += from.stalls_shared;
+    into.witness_stalls += from.witness_stalls;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -446,6 +538,10 @@ impl Subject {
 }
 
 type Results = BTreeMap<(Subject, Load, Opts), Column>;
+
+/// A node cell's two timing reports (the loop node's, the controller's) and the witness's late
+/// wake-ups over the same time.
+type Cell = (TimingReport, TimingReport, Vec<StallEvent>);
 
 fn add(results: &mut Results, key: (Subject, Load, Opts), column: &Column) {
     merge(results.entry(key).or_default(), column);
@@ -509,7 +605,7 @@ impl Bench<'_> {
     }
 
     /// plant_sim realtime 1 kHz + the controller; the two timing reports.
-    fn plant_cell(&mut self, opts: Opts) -> Result<(TimingReport, TimingReport), String> {
+    fn plant_cell(&mut self, opts: Opts) -> Result<Cell, String> {
         let domain = self.domain();
         let tag = format!("plant-{domain}");
         let mut args = vec!["--ros-args".to_string()];
@@ -531,16 +627,18 @@ impl Bench<'_> {
             false,
         )?;
         let mut controller = self.controller(opts, domain, &tag)?;
+        let mut witness = Witness::start()?;
         plant.wait(Duration::from_secs_f64(self.options.seconds + 60.0))?;
+        let witness = witness.finish();
         controller.stop(Duration::from_secs(10))?;
         let plant_report = read_report(&plant_out)?;
         let controller_report = read_report(&self.dir.join(format!("{tag}-controller.out")))?;
-        Ok((plant_report, controller_report))
+        Ok((plant_report, controller_report, witness))
     }
 
     /// mcu_emulator on a pty (SCHED_FIFO 70: it plays hardware) + hw_bridge 1 kHz + the
     /// controller; the bridge's and the controller's timing reports.
-    fn hw_cell(&mut self, opts: Opts) -> Result<(TimingReport, TimingReport), String> {
+    fn hw_cell(&mut self, opts: Opts) -> Result<Cell, String> {
         let domain = self.domain();
         let tag = format!("hw-{domain}");
         let link = self.dir.join(format!("{tag}-tty"));
@@ -589,12 +687,14 @@ impl Bench<'_> {
             false,
         )?;
         let mut controller = self.controller(opts, domain, &tag)?;
+        let mut witness = Witness::start()?;
         bridge.wait(Duration::from_secs_f64(self.options.seconds + 60.0))?;
+        let witness = witness.finish();
         controller.stop(Duration::from_secs(10))?;
         emulator.stop(Duration::from_secs(10))?;
         let bridge_report = read_report(&bridge_out)?;
         let controller_report = read_report(&self.dir.join(format!("{tag}-controller.out")))?;
-        Ok((bridge_report, controller_report))
+        Ok((bridge_report, controller_report, witness))
     }
 
     fn cyclictest_cell(&mut self, opts: Opts) -> Result<Column, String> {
@@ -662,9 +762,10 @@ fn read_report(path: &Path) -> Result<TimingReport, String> {
     })
 }
 
-fn column_of(report: &TimingReport) -> Column {
+fn column_of(report: &TimingReport, witness: &[StallEvent]) -> Column {
     let mut column = Column::default();
     column.add_report(report);
+    column.add_stalls(report, witness);
     column
 }
 
@@ -726,9 +827,9 @@ fn table(results: &Results, options: &Options, hw_spin: bool) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| node | load | options | wake-up p50 µs | p99 µs | max µs | cycles | missed | missed % | cyclictest p50 / p99 / max µs · wake-ups ≥ 1 period late | goal (RT options: p99 ≤ cyclictest p99 + 50 µs; missed ≤ 0.1 % idle, ≤ 1 % loaded) |"
+        "| node | load | options | wake-up p50 µs | p99 µs | max µs | cycles | missed | missed % | late wake-ups > 1 ms: the node's / at the same time as the witness's / the witness's | cyclictest p50 / p99 / max µs · wake-ups ≥ 1 period late | goal (RT options: p99 ≤ cyclictest p99 + 50 µs; missed ≤ 0.1 % idle, ≤ 1 % loaded) |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (&(subject, load, opts), column) in results {
         if subject == Subject::Cyclictest {
             continue;
@@ -757,9 +858,18 @@ fn table(results: &Results, options: &Options, hw_spin: bool) -> String {
             (Opts::Realtime, None) => "(no cyclictest)".into(),
             (Opts::Default, _) => String::new(),
         };
+        let stalls = if column.stalls == 0 && column.max_us > 1_000.0 {
+            // the node does not log its late wake-ups (hw_bridge's ticks)
+            format!("not logged / – / {}", column.witness_stalls)
+        } else {
+            format!(
+                "{} / {} / {}",
+                column.stalls, column.stalls_shared, column.witness_stalls
+            )
+        };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {} | {} | {} |",
             subject.label(),
             load_label(load, options),
             opts_label(opts, subject, options, hw_spin),
@@ -769,6 +879,7 @@ fn table(results: &Results, options: &Options, hw_spin: bool) -> String {
             column.cycles,
             column.missed,
             column.missed_pct(),
+            stalls,
             floor_text,
             goal
         );
@@ -900,7 +1011,7 @@ fn run(options: &Options) -> Result<(), String> {
                         Err(e) => {
                             failures.push(format!("round {round} {load:?} {opts:?} plant_sim: {e}"))
                         }
-                        Ok((plant, controller)) => {
+                        Ok((plant, controller, witness)) => {
                             eprintln!(
                                 "round {round} {load:?} {opts:?} plant_sim: {} cycles, {} missed, {}; controller {}",
                                 plant.cycles,
@@ -911,12 +1022,12 @@ fn run(options: &Options) -> Result<(), String> {
                             add(
                                 &mut results,
                                 (Subject::PlantSim, load, opts),
-                                &column_of(&plant),
+                                &column_of(&plant, &witness),
                             );
                             add(
                                 &mut results,
                                 (Subject::PlantController, load, opts),
-                                &column_of(&controller),
+                                &column_of(&controller, &witness),
                             );
                         }
                     }
@@ -926,7 +1037,7 @@ fn run(options: &Options) -> Result<(), String> {
                         Err(e) => {
                             failures.push(format!("round {round} {load:?} {opts:?} hw_bridge: {e}"))
                         }
-                        Ok((bridge, controller)) => {
+                        Ok((bridge, controller, witness)) => {
                             eprintln!(
                                 "round {round} {load:?} {opts:?} hw_bridge: {} cycles, {} missed, {}; controller {}",
                                 bridge.cycles,
@@ -937,12 +1048,12 @@ fn run(options: &Options) -> Result<(), String> {
                             add(
                                 &mut results,
                                 (Subject::HwBridge, load, opts),
-                                &column_of(&bridge),
+                                &column_of(&bridge, &witness),
                             );
                             add(
                                 &mut results,
                                 (Subject::HwController, load, opts),
-                                &column_of(&controller),
+                                &column_of(&controller, &witness),
                             );
                         }
                     }
