@@ -1,12 +1,18 @@
 //! The `hw_bridge` node's loop: serial frames in, estimate out over DDS; commands in over DDS,
 //! through the safety supervisor, motor frames out.
 //!
-//! One thread, one loop. Each pass: read what the port has (waiting at most [`SERIAL_POLL`]),
-//! decode it, feed the estimator and the supervisor; drain `voltage_command` (each new command
-//! goes to the MCU at once, followed by a CommandOrigin frame naming the IMU sample its state
-//! came from), `disturbance` and the arm/disarm services; once per control period tick the
-//! supervisor (every timeout is checked there), refresh the motor command if none went out,
-//! and send the host heartbeat and the status on their own periods.
+//! One thread, one loop. Each pass waits in one `ppoll` for the serial port, the DDS readers
+//! (`voltage_command`, `disturbance`: their wake-ups make an eventfd readable,
+//! [`rosnode::Waiter::with_fd`]) and the next control period tick, whichever comes first (no
+//! busy polling: at 1 kHz the loop wakes about three times per period); then it reads what
+//! the port has, decodes it, feeds the estimator and the supervisor; drains
+//! `voltage_command` (each new command goes to the MCU at once, followed by a CommandOrigin
+//! frame naming the IMU sample its state came from), `disturbance` and the arm/disarm
+//! services; once per control period tick the supervisor (every timeout is checked there),
+//! refresh the motor command if none went out, and send the host heartbeat and the status on
+//! their own periods. Publishing never waits for a reader (`rosnode::qos`); every publish is
+//! timed, and the node prints its `balancebot-timing` line when it stops (ticks, ticks later
+//! than one period, tick lateness, each publisher's calls, drops and longest call).
 //!
 //! `state`, `imu` and `joint_states` are published for the IMU samples that fall on the
 //! control period's grid (device time), stamped with the wall-clock time of their arrival.
@@ -34,18 +40,20 @@ use hw_bridge::safety::{
 use hw_bridge::units::TimestampUnwrapper;
 use plant_sim::State;
 use plant_sim::trajectory::{Sample, Trajectory};
+use rosnode::rt::{LatencyHistogram, TimingReport};
 use rosnode::topics::{
     self, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
 use rosnode::{
-    LogLevel, NodeSetup, PublishFailures, Publisher, RosArgs, RosNode, Server, StopFlag,
-    Subscription, drain, qos,
+    LogLevel, LoopPublisher, NodeSetup, RosArgs, RosNode, Server, StopFlag, Subscription, Waiter,
+    drain, qos,
 };
 use std::collections::VecDeque;
 use std::io::Write as _;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-/// Longest wait for serial bytes in one pass: bounds how late a DDS command is forwarded.
+/// Longest a serial read or write may take once the port is ready (a write to a full buffer
+/// drops the frame after it).
 pub const SERIAL_POLL: Duration = Duration::from_micros(200);
 
 pub use rosnode::topics::{
@@ -85,6 +93,8 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     let estimator = StateEstimator::new(config.estimation).map_err(|e| e.to_string())?;
     let safety = SafetySupervisor::new(config.safety).map_err(|e| e.to_string())?;
     let stop = rosnode::stop_flag().map_err(|e| format!("installing signal handlers: {e}"))?;
+    // Before the participant exists, so that RustDDS's threads inherit the priority.
+    config.run.realtime_options().apply()?;
     let setup = NodeSetup::from_env(NODE_NAME).map_err(|e| e.to_string())?;
     let node = RosNode::new(setup, &ros_args).map_err(|e| e.to_string())?;
     let mut bridge = Bridge::new(node, config, estimator, safety).map_err(|e| e.to_string())?;
@@ -93,10 +103,10 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
 }
 
 struct Endpoints {
-    state: Publisher<StateEstimate>,
-    imu: Publisher<Imu>,
-    joint_states: Publisher<JointState>,
-    status: Publisher<BridgeStatus>,
+    state: LoopPublisher<StateEstimate>,
+    imu: LoopPublisher<Imu>,
+    joint_states: LoopPublisher<JointState>,
+    status: LoopPublisher<BridgeStatus>,
     commands: Subscription<VoltageCommand>,
     disturbances: Subscription<AppliedDisturbance>,
     arm: Server<TriggerRequest, TriggerResponse>,
@@ -145,7 +155,9 @@ struct Bridge {
     push_seen: Option<Instant>,
     disturbance_warned: bool,
     tx_dropped: u64,
-    publish_failures: PublishFailures,
+    /// Wakes for the port, the DDS readers and the tick in one `ppoll`.
+    waiter: Waiter,
+    ticks: TickTiming,
 }
 
 impl Bridge {
@@ -156,10 +168,10 @@ impl Bridge {
         safety: SafetySupervisor,
     ) -> Result<Bridge, rosnode::NodeError> {
         let io = Endpoints {
-            state: node.publisher(STATE, qos::reliable())?,
-            imu: node.publisher(IMU, qos::sensor_data())?,
-            joint_states: node.publisher(JOINT_STATES, qos::sensor_data())?,
-            status: node.publisher(STATUS_TOPIC, qos::status())?,
+            state: node.loop_publisher(STATE, qos::reliable())?,
+            imu: node.loop_publisher(IMU, qos::sensor_data())?,
+            joint_states: node.loop_publisher(JOINT_STATES, qos::sensor_data())?,
+            status: node.loop_publisher(STATUS_TOPIC, qos::status())?,
             commands: node.subscription(VOLTAGE_COMMAND, qos::reliable())?,
             disturbances: node.subscription(DISTURBANCE, qos::disturbance())?,
             arm: node.server::<Trigger>(ARM_SERVICE)?,
@@ -204,7 +216,9 @@ impl Bridge {
             push_seen: None,
             disturbance_warned: false,
             tx_dropped: 0,
-            publish_failures: PublishFailures::default(),
+            waiter: Waiter::with_fd()
+                .map_err(|e| rosnode::NodeError::Dds(format!("making the loop's eventfd: {e}")))?,
+            ticks: TickTiming::new(period_s),
         })
     }
 
@@ -243,12 +257,34 @@ impl Bridge {
             ),
         );
         while !stop.is_set() {
-            self.poll_serial();
+            // Wait for the port, a DDS sample or the next tick. A tick is handled on the first
+            // pass at or after its time and wakes the loop by itself only half a period
+            // late: at 1 kHz the IMU frames and commands come every period anyway, and a
+            // wake-up of its own costs as much as the tick's work (every timeout of the
+            // supervisor is ≥ 10 periods). Heartbeats and status are far slower than the
+            // tick and are looked at on every pass.
+            let until = (next_tick + period / 2).min(next_heartbeat);
+            let timeout = until.saturating_duration_since(Instant::now());
+            let fd = self.link.as_ref().map(SerialLink::raw_fd);
+            let port_ready = match self.waiter.wait_fd(fd, timeout) {
+                Ok(ready) => ready,
+                Err(e) => {
+                    self.log(LogLevel::Error, &format!("waiting for the port: {e}"));
+                    std::thread::sleep(period.min(Duration::from_millis(1)));
+                    false
+                }
+            };
+            if port_ready {
+                self.poll_serial();
+            }
             self.take_commands();
             self.take_disturbances();
-            self.serve_arming();
             let now = Instant::now();
             if now >= next_tick {
+                self.ticks.tick(now.saturating_duration_since(next_tick));
+                // Services once per tick: each look is a read system call on RustDDS's
+                // notifications, and an arm request can wait a period.
+                self.serve_arming();
                 self.handle(SafetyInput::Tick);
                 next_tick = if now > next_tick + period {
                     now + period
@@ -306,14 +342,37 @@ impl Bridge {
         }
         let stats = *self.decoder.stats();
         let connected_s = self.ready_at.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let report = TimingReport {
+            node: self.node.name().to_string(),
+            options: self.config.run.realtime_options().describe(),
+            cycles: self.ticks.ticks,
+            missed: self.ticks.missed,
+            wake_latency: self.ticks.lateness.summary(),
+            other: Vec::new(),
+            publishers: vec![
+                self.io.state.stats().clone(),
+                self.io.imu.stats().clone(),
+                self.io.joint_states.stats().clone(),
+                self.io.status.stats().clone(),
+            ],
+            wake_histogram_us: self.ticks.lateness.nonzero_buckets_us(),
+            late_wakeups: Vec::new(),
+        };
+        rosnode::outln!("{}", report.line());
         rosnode::outln!(
-            "hw_bridge: {connected_s:.3} s connected, frames {} ok / {} bad ({} missed by sequence), {} reconnects, {} frames not written, {} publish failures",
+            "hw_bridge: {connected_s:.3} s connected, frames {} ok / {} bad ({} missed by sequence), {} reconnects, {} frames not written; {} ticks, {} later than one period, tick lateness {}; longest publish {:.3} ms (longest that waited in DDS {:.3} ms), {} dropped, {} failed",
             stats.frames_ok,
             stats.total_errors(),
             stats.frames_missed,
             self.reconnects,
             self.tx_dropped,
-            self.publish_failures.count()
+            report.cycles,
+            report.missed,
+            report.wake_latency,
+            report.longest_publish_us() / 1e3,
+            report.longest_blocked_publish_us() / 1e3,
+            report.dropped(),
+            report.publishers.iter().map(|p| p.failed).sum::<u64>()
         );
         let _ = std::io::stdout().flush();
         Ok(())
@@ -536,8 +595,6 @@ impl Bridge {
 
     fn poll_serial(&mut self) {
         let Some(link) = &mut self.link else {
-            // nothing to wait on: do not spin
-            std::thread::sleep(Duration::from_millis(1));
             return;
         };
         let mut buf = [0u8; 4096];
@@ -681,14 +738,16 @@ impl Bridge {
             self.origins.pop_front();
         }
         self.origins.push_back((stamp, sample.timestamp_us));
-        let result = self.io.state.publish(topics::state_message(
-            stamp,
-            state.position_m,
-            state.velocity_m_s,
-            state.tilt_rad,
-            state.tilt_rate_rad_s,
-        ));
-        self.publish_failures.check(&self.node, STATE, result);
+        self.io.state.publish_logged(
+            &self.node,
+            topics::state_message(
+                stamp,
+                state.position_m,
+                state.velocity_m_s,
+                state.tilt_rad,
+                state.tilt_rate_rad_s,
+            ),
+        );
 
         let si = self
             .config
@@ -716,14 +775,11 @@ impl Bridge {
             },
             linear_acceleration_covariance: COVARIANCE_NOT_PROVIDED,
         };
-        let result = self.io.imu.publish(imu);
-        self.publish_failures.check(&self.node, IMU, result);
+        self.io.imu.publish_logged(&self.node, imu);
 
         let r = self.config.estimation.odometry.encoder.wheel_radius_m;
         let joints = topics::wheel_joint_states(stamp, state.position_m, state.velocity_m_s, r);
-        let result = self.io.joint_states.publish(joints);
-        self.publish_failures
-            .check(&self.node, JOINT_STATES, result);
+        self.io.joint_states.publish_logged(&self.node, joints);
 
         if let Some(ready) = self.ready_at
             && self.config.run.trajectory_csv().is_some()
@@ -743,7 +799,12 @@ impl Bridge {
     }
 
     fn take_commands(&mut self) {
-        let commands = drain(&self.io.commands, VOLTAGE_COMMAND, &self.node, None);
+        let commands = drain(
+            &self.io.commands,
+            VOLTAGE_COMMAND,
+            &self.node,
+            Some(&self.waiter),
+        );
         if commands.is_empty() {
             return;
         }
@@ -779,7 +840,12 @@ impl Bridge {
     }
 
     fn take_disturbances(&mut self) {
-        let disturbances = drain(&self.io.disturbances, DISTURBANCE, &self.node, None);
+        let disturbances = drain(
+            &self.io.disturbances,
+            DISTURBANCE,
+            &self.node,
+            Some(&self.waiter),
+        );
         let Some(newest) = disturbances.last() else {
             return;
         };
@@ -857,12 +923,38 @@ impl Bridge {
             voltage: (self.command.left_v + self.command.right_v) / 2.0,
             reconnects: self.reconnects,
         };
-        let result = self.io.status.publish(status);
-        self.publish_failures
-            .check(&self.node, STATUS_TOPIC, result);
+        self.io.status.publish_logged(&self.node, status);
         self.fault_bits = 0;
         self.status_due = false;
         self.last_status = Some(Instant::now());
+    }
+}
+
+/// The loop's ticks: how late each was handled after its time (the wait ends at it, unless
+/// serial or DDS work was in the way), and how many came later than one period.
+struct TickTiming {
+    period: Duration,
+    ticks: u64,
+    missed: u64,
+    lateness: LatencyHistogram,
+}
+
+impl TickTiming {
+    fn new(period_s: f64) -> TickTiming {
+        TickTiming {
+            period: Duration::from_secs_f64(period_s),
+            ticks: 0,
+            missed: 0,
+            lateness: LatencyHistogram::new(),
+        }
+    }
+
+    fn tick(&mut self, late: Duration) {
+        self.ticks += 1;
+        self.lateness.record(late.as_nanos() as u64);
+        if late > self.period {
+            self.missed += 1;
+        }
     }
 }
 

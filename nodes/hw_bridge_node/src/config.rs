@@ -27,6 +27,10 @@ pub struct RunConfig {
     pub wait_for_disturbance: bool,
     /// Where to write the estimated trajectory CSV at the end (empty: nowhere).
     pub trajectory_csv: PathBuf,
+    /// SCHED_FIFO priority of the node (1..=99), 0 = the default scheduler.
+    pub realtime_priority: i32,
+    /// Lock every page of the node in memory (mlockall).
+    pub lock_memory: bool,
 }
 
 impl Default for RunConfig {
@@ -37,11 +41,19 @@ impl Default for RunConfig {
             duration_s: 0.0,
             wait_for_disturbance: false,
             trajectory_csv: PathBuf::new(),
+            realtime_priority: 0,
+            lock_memory: false,
         }
     }
 }
 
 impl RunConfig {
+    /// `realtime_priority` and `lock_memory` (the bridge waits on its port and its readers,
+    /// not on a clock alone: it has no spin).
+    pub fn realtime_options(&self) -> rosnode::rt::RealtimeOptions {
+        rosnode::rt::RealtimeOptions::new(self.realtime_priority, self.lock_memory, 0)
+    }
+
     pub fn trajectory_csv(&self) -> Option<&Path> {
         (!self.trajectory_csv.as_os_str().is_empty()).then_some(self.trajectory_csv.as_path())
     }
@@ -71,7 +83,7 @@ impl Validate for RunConfig {
                 format!("must be in [0, {MAX_DURATION_S}] (got {})", self.duration_s),
             ));
         }
-        Ok(())
+        self.realtime_options().validate()
     }
 }
 
@@ -231,6 +243,8 @@ PARAMETERS (--ros-args --params-file FILE -p key:=value, node `hw_bridge`; confi
   run.duration_s           run length after connecting, s (0 = forever)    [0]
   run.wait_for_disturbance accepted, ignored (realtime never waits)        [false]
   run.trajectory_csv       write t,x,x_dot,theta,theta_dot,voltage here    [\"\"]
+  run.realtime_priority    SCHED_FIFO priority 1..99 of the node's threads, 0 = default [0]
+  run.lock_memory          mlockall: no page of the node is swapped out     [false]
   safety.*                 arm_max_tilt_rad, cutoff_tilt_rad, command_timeout_s, link_timeout_s,
                            estimate_timeout_s, voltage_limit_v, reconnect_initial_backoff_s,
                            reconnect_max_backoff_s, mcu_arm_grace_s

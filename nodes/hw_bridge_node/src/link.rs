@@ -74,6 +74,11 @@ impl SerialLink {
         Ok(SerialLink { port })
     }
 
+    /// The port's descriptor, for the loop to wait on it together with its DDS readers.
+    pub fn raw_fd(&self) -> std::os::fd::RawFd {
+        std::os::fd::AsRawFd::as_raw_fd(&self.port)
+    }
+
     pub fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         read_available(&mut self.port, buf)
     }

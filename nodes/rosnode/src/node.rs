@@ -5,7 +5,7 @@ use crate::args::{ArgsError, Remap, RosArgs};
 use crate::console;
 use crate::discovery::{DdsConfig, EnvError};
 use crate::names::{self, NameError};
-use crate::rt::{PublishStats, monotonic_ns, voluntary_switches};
+use crate::rt::{PublishStats, context_switches, monotonic_ns};
 use crate::throttle::LogThrottle;
 use balancebot_msgs::{RosMessage, RosService};
 use params::{ConfigError, ParameterSet, Validate};
@@ -490,10 +490,11 @@ impl PublishFailures {
     }
 }
 
-/// A loop's publisher: [`Publisher::publish`] timed. Each call's wall time is recorded, and
+/// A loop's publisher: [`Publisher::publish`] timed. Each call's wall time is recorded, with
 /// whether the thread gave the processor away during it (a voluntary context switch: the call
-/// waited inside DDS, a code stall) or not (it was only preempted, or the machine stopped it:
-/// a machine stall). A full send window (`WouldBlock`) is a drop: counted, the first logged.
+/// waited inside DDS, a code stall) and whether it was preempted (an involuntary one: the
+/// wall time holds another thread's work, a machine stall). A full send window
+/// (`WouldBlock`) is a drop: counted, the first logged.
 pub struct LoopPublisher<M: serde::Serialize> {
     publisher: Publisher<M>,
     stats: PublishStats,
@@ -512,12 +513,17 @@ pub enum Published {
 impl<M: serde::Serialize> LoopPublisher<M> {
     pub fn publish(&mut self, message: M) -> Published {
         let result = if self.timed {
-            let switches = voluntary_switches();
+            let before = context_switches();
             let started = monotonic_ns();
             let result = self.publisher.publish(message);
             let elapsed = monotonic_ns().saturating_sub(started);
-            let blocked = voluntary_switches() != switches;
-            self.stats.record_at(started, elapsed, blocked);
+            let after = context_switches();
+            self.stats.record_at(
+                started,
+                elapsed,
+                after.voluntary != before.voluntary,
+                after.involuntary != before.involuntary,
+            );
             result
         } else {
             self.stats.calls += 1;

@@ -538,11 +538,27 @@ impl Periodic {
 /// variable, a full pipe), whereas a thread that was only preempted or whose whole machine was
 /// stopped does not count one.
 pub fn voluntary_switches() -> u64 {
+    context_switches().voluntary
+}
+
+/// The calling thread's context switches so far (`getrusage(RUSAGE_THREAD)`, one system call).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ContextSwitches {
+    /// It gave the processor away: waited (a lock, a condition variable, a full pipe).
+    pub voluntary: u64,
+    /// The scheduler took the processor from it (preempted by another thread).
+    pub involuntary: u64,
+}
+
+pub fn context_switches() -> ContextSwitches {
     // SAFETY: an all-zero rusage is a valid value to be overwritten.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
     // SAFETY: `usage` is valid for writing.
     unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut usage) };
-    usage.ru_nvcsw as u64
+    ContextSwitches {
+        voluntary: usage.ru_nvcsw as u64,
+        involuntary: usage.ru_nivcsw as u64,
+    }
 }
 
 /// How a loop's publishes of one topic went: each call timed, a call that gave the processor
@@ -562,6 +578,14 @@ pub struct PublishStats {
     pub blocked_calls: u64,
     /// Longest of those, µs: the code's own stall, whatever the machine did.
     pub longest_blocked_us: f64,
+    /// Calls during which the thread was preempted (an involuntary context switch): their wall
+    /// time includes another thread's.
+    #[serde(default)]
+    pub preempted_calls: u64,
+    /// Longest call that was not preempted, µs: the call's own time, waits included — except
+    /// when the hypervisor stopped the whole virtual machine, which no thread inside sees.
+    #[serde(default)]
+    pub longest_unpreempted_us: f64,
     /// Calls that took longer than 1 ms.
     pub over_1ms: u64,
     /// The first calls that took longer than [`STALL_NS`], with their times (`kind` 1: did not
@@ -578,11 +602,17 @@ impl PublishStats {
         }
     }
 
-    /// Records one call that started at `start_ns`, took `elapsed_ns` and did (`blocked`) or did
-    /// not give the processor away. Allocation-free unless the call was slow (then at most
-    /// [`STALL_LOG_CAPACITY`] times in all, into a buffer reserved up front).
-    pub fn record_at(&mut self, start_ns: u64, elapsed_ns: u64, blocked: bool) {
+    /// Records one call that started at `start_ns`, took `elapsed_ns`, did (`blocked`) or did
+    /// not give the processor away, and was or was not `preempted`. Allocation-free unless the
+    /// call was slow (then at most [`STALL_LOG_CAPACITY`] times in all, into a buffer reserved
+    /// up front).
+    pub fn record_at(&mut self, start_ns: u64, elapsed_ns: u64, blocked: bool, preempted: bool) {
         self.record(elapsed_ns, blocked);
+        if preempted {
+            self.preempted_calls += 1;
+        } else {
+            self.longest_unpreempted_us = self.longest_unpreempted_us.max(elapsed_ns as f64 / 1e3);
+        }
         if elapsed_ns > STALL_NS && self.slow_calls.len() < STALL_LOG_CAPACITY {
             if self.slow_calls.capacity() == 0 {
                 self.slow_calls.reserve_exact(STALL_LOG_CAPACITY);
@@ -663,6 +693,14 @@ impl TimingReport {
         self.publishers
             .iter()
             .map(|p| p.longest_blocked_us)
+            .fold(0.0, f64::max)
+    }
+
+    /// The longest publish call that was not preempted, over all publishers, µs.
+    pub fn longest_unpreempted_publish_us(&self) -> f64 {
+        self.publishers
+            .iter()
+            .map(|p| p.longest_unpreempted_us)
             .fold(0.0, f64::max)
     }
 
@@ -766,7 +804,8 @@ mod tests {
     #[test]
     fn the_timing_line_round_trips() {
         let mut stats = PublishStats::new("state");
-        stats.record(2_000_000, true);
+        stats.record_at(5, 2_000_000, true, false);
+        stats.record_at(9, 3_000_000, false, true);
         stats.record(10_000, false);
         let report = TimingReport {
             node: "plant_sim".into(),
@@ -778,6 +817,10 @@ mod tests {
         let back = TimingReport::parse(&text).unwrap();
         assert_eq!(back, report);
         assert_eq!(back.longest_blocked_publish_us(), 2000.0);
-        assert_eq!(back.publisher("state").unwrap().over_1ms, 1);
+        assert_eq!(back.longest_unpreempted_publish_us(), 2000.0);
+        assert_eq!(back.longest_publish_us(), 3000.0);
+        let state = back.publisher("state").unwrap();
+        assert_eq!((state.over_1ms, state.preempted_calls), (2, 1));
+        assert_eq!(state.slow_calls.len(), 2);
     }
 }

@@ -14,6 +14,7 @@ use futures::Stream;
 use ros2_client::ReadError;
 use serde::de::DeserializeOwned;
 use std::marker::PhantomData;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::pin::pin;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,6 +27,8 @@ use std::time::{Duration, Instant};
 struct Unpark {
     thread: Thread,
     woken_ns: AtomicU64,
+    /// [`Waiter::with_fd`]: an eventfd that each wake-up also makes readable.
+    event_fd: Option<OwnedFd>,
 }
 
 impl Unpark {
@@ -34,6 +37,12 @@ impl Unpark {
         let _ = self
             .woken_ns
             .compare_exchange(0, now, Ordering::AcqRel, Ordering::Relaxed);
+        if let Some(fd) = &self.event_fd {
+            let one: u64 = 1;
+            // SAFETY: writes the 8 bytes of `one` to an eventfd this struct owns. A full
+            // counter (EAGAIN, after 2^64 - 2 wake-ups nobody read) still leaves it readable.
+            unsafe { libc::write(fd.as_raw_fd(), (&one as *const u64).cast(), 8) };
+        }
         self.thread.unpark();
     }
 }
@@ -68,10 +77,33 @@ impl Default for Waiter {
 impl Waiter {
     /// A waiter for the calling thread.
     pub fn new() -> Waiter {
-        let unpark = Arc::new(Unpark {
+        Waiter::from_unpark(Unpark {
             thread: std::thread::current(),
             woken_ns: AtomicU64::new(0),
-        });
+            event_fd: None,
+        })
+    }
+
+    /// A waiter for the calling thread whose wake-ups also make a file descriptor readable
+    /// (an eventfd), so that a loop can wait for its subscriptions and for another descriptor
+    /// (a serial port) in one system call: [`Waiter::wait_fd`].
+    pub fn with_fd() -> std::io::Result<Waiter> {
+        // SAFETY: a plain system call; the descriptor it returns is owned below.
+        let fd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // SAFETY: `fd` is a new descriptor nobody else owns.
+        let event_fd = unsafe { OwnedFd::from_raw_fd(fd) };
+        Ok(Waiter::from_unpark(Unpark {
+            thread: std::thread::current(),
+            woken_ns: AtomicU64::new(0),
+            event_fd: Some(event_fd),
+        }))
+    }
+
+    fn from_unpark(unpark: Unpark) -> Waiter {
+        let unpark = Arc::new(unpark);
         Waiter {
             waker: Waker::from(Arc::clone(&unpark)),
             unpark,
@@ -106,6 +138,51 @@ impl Waiter {
         if deadline > now {
             std::thread::park_timeout(deadline - now);
         }
+    }
+
+    /// Waits until `fd` is readable (or hung up, or in error: a read will say which), until a
+    /// subscription armed by [`Waiter::take`] has a sample, or for `timeout`, in one `ppoll`;
+    /// returns whether `fd` is ready. `None` waits for the subscriptions alone. A signal ends
+    /// the wait early (`Ok(false)`), so that a stop flag is seen at once. Needs a waiter made
+    /// by [`Waiter::with_fd`] (otherwise only `fd` and the timeout end the wait). Allocates
+    /// nothing.
+    pub fn wait_fd(&self, fd: Option<RawFd>, timeout: Duration) -> std::io::Result<bool> {
+        let events = libc::POLLIN;
+        let mut fds = [
+            libc::pollfd {
+                fd: fd.unwrap_or(-1),
+                events,
+                revents: 0,
+            },
+            libc::pollfd {
+                fd: self.unpark.event_fd.as_ref().map_or(-1, |f| f.as_raw_fd()),
+                events,
+                revents: 0,
+            },
+        ];
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: `fds` is a valid array of 2 pollfd (a negative fd is ignored by the kernel),
+        // `ts` a valid timespec, no signal mask.
+        let result = unsafe { libc::ppoll(fds.as_mut_ptr(), 2, &ts, std::ptr::null()) };
+        if result < 0 {
+            let error = std::io::Error::last_os_error();
+            return if error.kind() == std::io::ErrorKind::Interrupted {
+                Ok(false)
+            } else {
+                Err(error)
+            };
+        }
+        if fds[1].revents != 0 {
+            let mut count: u64 = 0;
+            // SAFETY: reads 8 bytes into `count` from the eventfd (non-blocking): resets it.
+            unsafe {
+                libc::read(fds[1].fd, (&mut count as *mut u64).cast(), 8);
+            }
+        }
+        Ok(fds[0].revents != 0)
     }
 
     /// Waits up to `timeout` for the next sample of `subscription`.

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 /// Discovery on a loaded 2-core machine.
 const DISCOVERY: Duration = Duration::from_secs(30);
 
-/// Domains 175..=177: one per test (they run in parallel), inside this suite's range.
+/// Domains 175..=178: one per test (they run in parallel), inside this suite's range.
 fn node(name: &str, domain: u16) -> RosNode {
     let mut setup = NodeSetup::from_env(name).unwrap();
     setup.dds = DdsConfig::localhost(domain);
@@ -166,4 +166,72 @@ fn receive_loses_no_wake_up_over_a_fast_stream() {
         "a receive took {slowest:?}: a wake-up was lost"
     );
     let _publisher = publishing.join().unwrap();
+}
+
+/// A pipe whose read end a test polls with [`Waiter::wait_fd`].
+fn pipe() -> (std::fs::File, std::fs::File) {
+    use std::os::fd::FromRawFd;
+    let mut fds = [0; 2];
+    // SAFETY: `fds` has room for the two descriptors pipe(2) returns; each is owned once below.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    unsafe {
+        (
+            std::fs::File::from_raw_fd(fds[0]),
+            std::fs::File::from_raw_fd(fds[1]),
+        )
+    }
+}
+
+#[test]
+fn wait_fd_wakes_for_the_descriptor_or_an_armed_subscription_and_otherwise_times_out() {
+    use std::io::Write;
+    use std::os::fd::AsRawFd;
+    let mut sender = node("fd_sender", 178);
+    let mut receiver = node("fd_receiver", 178);
+    let publisher = sender
+        .publisher::<StateEstimate>("fd", qos::reliable())
+        .unwrap();
+    let subscription = receiver
+        .subscription::<StateEstimate>("fd", qos::reliable())
+        .unwrap();
+    discover(&publisher, &subscription);
+    let (read_end, mut write_end) = pipe();
+    let fd = Some(read_end.as_raw_fd());
+    let waiter = Waiter::with_fd().unwrap();
+
+    // Nothing comes: the whole timeout, and the descriptor is not ready.
+    assert!(waiter.take(&subscription).unwrap().is_none());
+    let started = Instant::now();
+    assert!(!waiter.wait_fd(fd, Duration::from_millis(150)).unwrap());
+    assert!(started.elapsed() >= Duration::from_millis(150));
+
+    // A sample on the armed subscription ends the wait long before its 10 s.
+    let publishing = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(200));
+        publisher.publish(sample(3)).unwrap();
+        publisher
+    });
+    let started = Instant::now();
+    let limit = Duration::from_secs(10);
+    let got = loop {
+        let ready = waiter.wait_fd(fd, limit).unwrap();
+        assert!(!ready, "nothing was written to the pipe");
+        if let Some(message) = waiter.take(&subscription).unwrap() {
+            break message;
+        }
+        assert!(started.elapsed() < limit, "no wake-up for the sample");
+    };
+    assert_eq!(got, sample(3));
+    assert!(
+        started.elapsed() < Duration::from_secs(3),
+        "woken after {:?}",
+        started.elapsed()
+    );
+    let _publisher = publishing.join().unwrap();
+
+    // A byte in the pipe: ready at once.
+    write_end.write_all(b"x").unwrap();
+    let started = Instant::now();
+    assert!(waiter.wait_fd(fd, limit).unwrap());
+    assert!(started.elapsed() < Duration::from_secs(3));
 }

@@ -9,8 +9,13 @@
 //! command names within the run is *missed* (the controller answers the newest state on its
 //! own grid, so it may skip one).
 //!
-//! `hw_loop_bench [--seconds 20] [--warmup-s 2] [--rates 500,1000] [--domain 158]`; the node
-//! binaries are taken from beside this one (`--bin-dir`). Prints one markdown table row per rate.
+//! Beside the latency, the bridge's CPU use (user + system time of all its threads over the
+//! measured window, % of one core) and its peak RSS (`VmHWM`).
+//!
+//! `hw_loop_bench [--seconds 20] [--warmup-s 2] [--rates 500,1000] [--domain 158]
+//! [--bridge PATH]… [--rounds 1]`; the node binaries are taken from beside this one
+//! (`--bin-dir`). Several `--bridge` binaries are run in turn, round after round, so that two
+//! builds are measured side by side under the same load. Prints one markdown table row per run.
 
 use clap::Parser;
 use std::path::{Path, PathBuf};
@@ -38,6 +43,12 @@ struct Options {
     /// Directory of the mcu_emulator, hw_bridge and controller binaries (default: beside this one).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
+    /// hw_bridge binaries to measure in turn (default: the one in the bin dir).
+    #[arg(long)]
+    bridge: Vec<PathBuf>,
+    /// Rounds over the rates and the bridges.
+    #[arg(long, default_value_t = 1)]
+    rounds: u32,
 }
 
 struct Guard(Child);
@@ -124,9 +135,43 @@ struct RateResult {
     rate_hz: f64,
     samples: usize,
     latencies_s: Vec<f64>,
+    cpu_percent: f64,
+    peak_rss_mb: f64,
 }
 
-fn run_rate(options: &Options, bin_dir: &Path, rate_hz: f64) -> Result<RateResult, String> {
+/// User + system time of every thread of `pid` so far, s (`/proc/<pid>/stat` fields 14–15,
+/// read after the parenthesised name, which may hold spaces).
+fn cpu_time_s(pid: u32) -> Result<f64, String> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).map_err(|e| e.to_string())?;
+    let after_name = stat.rsplit_once(") ").map(|(_, rest)| rest).unwrap_or("");
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok());
+    // SAFETY: a plain query.
+    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    match (ticks(11), ticks(12)) {
+        (Some(user), Some(system)) => Ok((user + system) / per_s),
+        _ => Err(format!("/proc/{pid}/stat: no utime/stime")),
+    }
+}
+
+/// `VmHWM` of `pid`, MB.
+fn peak_rss_mb(pid: u32) -> Result<f64, String> {
+    let status =
+        std::fs::read_to_string(format!("/proc/{pid}/status")).map_err(|e| e.to_string())?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map(|kb| kb / 1024.0)
+        .ok_or_else(|| format!("/proc/{pid}/status: no VmHWM"))
+}
+
+fn run_rate(
+    options: &Options,
+    bin_dir: &Path,
+    bridge_binary: &Path,
+    rate_hz: f64,
+) -> Result<RateResult, String> {
     let dir = std::env::temp_dir().join(format!(
         "hw_loop_bench-{}-{}",
         std::process::id(),
@@ -176,7 +221,7 @@ fn run_rate(options: &Options, bin_dir: &Path, rate_hz: f64) -> Result<RateResul
         bridge_args.extend(p(kv));
     }
     let mut bridge = spawn(
-        &bin_dir.join("hw_bridge"),
+        bridge_binary,
         &bridge_args,
         &dir,
         "hw_bridge",
@@ -202,6 +247,14 @@ fn run_rate(options: &Options, bin_dir: &Path, rate_hz: f64) -> Result<RateResul
         "balancebot-ready",
         Duration::from_secs(60),
     )?;
+    let bridge_pid = bridge.0.id();
+    std::thread::sleep(Duration::from_secs_f64(options.warmup_s));
+    let cpu_from_s = cpu_time_s(bridge_pid)?;
+    let measured = Instant::now();
+    std::thread::sleep(Duration::from_secs_f64(options.seconds));
+    let cpu_percent =
+        100.0 * (cpu_time_s(bridge_pid)? - cpu_from_s) / measured.elapsed().as_secs_f64();
+    let peak_rss_mb = peak_rss_mb(bridge_pid)?;
     bridge.wait(Duration::from_secs_f64(duration_s + 30.0))?;
     controller.signal("INT");
     controller.wait(Duration::from_secs(10))?;
@@ -234,6 +287,8 @@ fn run_rate(options: &Options, bin_dir: &Path, rate_hz: f64) -> Result<RateResul
         rate_hz,
         samples,
         latencies_s,
+        cpu_percent,
+        peak_rss_mb,
     })
 }
 
@@ -245,29 +300,41 @@ fn main() -> std::process::ExitCode {
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from("."))
     });
+    let bridges = if options.bridge.is_empty() {
+        vec![bin_dir.join("hw_bridge")]
+    } else {
+        options.bridge.clone()
+    };
     println!(
-        "| rate | IMU samples | answered | median | p99 | max | missed |\n|---|---|---|---|---|---|---|"
+        "| round | hw_bridge | rate | IMU samples | answered | median | p99 | max | missed | CPU | peak RSS |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
-    for &rate in &options.rates {
-        match run_rate(&options, &bin_dir, rate) {
-            Ok(r) => {
-                let us = |s: f64| s * 1e6;
-                let answered = r.latencies_s.len();
-                println!(
-                    "| {} Hz | {} | {} | {:.0} µs | {:.0} µs | {:.0} µs | {} ({:.2} %) |",
-                    r.rate_hz,
-                    r.samples,
-                    answered,
-                    us(quantile(&r.latencies_s, 0.5)),
-                    us(quantile(&r.latencies_s, 0.99)),
-                    us(r.latencies_s.last().copied().unwrap_or(f64::NAN)),
-                    r.samples - answered,
-                    100.0 * (r.samples - answered) as f64 / r.samples.max(1) as f64
-                );
-            }
-            Err(e) => {
-                eprintln!("hw_loop_bench: {rate} Hz: {e}");
-                return std::process::ExitCode::FAILURE;
+    for round in 1..=options.rounds {
+        for &rate in &options.rates {
+            for bridge in &bridges {
+                match run_rate(&options, &bin_dir, bridge, rate) {
+                    Ok(r) => {
+                        let us = |s: f64| s * 1e6;
+                        let answered = r.latencies_s.len();
+                        println!(
+                            "| {round} | {} | {} Hz | {} | {} | {:.0} µs | {:.0} µs | {:.0} µs | {} ({:.2} %) | {:.1} % | {:.1} MB |",
+                            bridge.display(),
+                            r.rate_hz,
+                            r.samples,
+                            answered,
+                            us(quantile(&r.latencies_s, 0.5)),
+                            us(quantile(&r.latencies_s, 0.99)),
+                            us(r.latencies_s.last().copied().unwrap_or(f64::NAN)),
+                            r.samples - answered,
+                            100.0 * (r.samples - answered) as f64 / r.samples.max(1) as f64,
+                            r.cpu_percent,
+                            r.peak_rss_mb
+                        );
+                    }
+                    Err(e) => {
+                        eprintln!("hw_loop_bench: {} at {rate} Hz: {e}", bridge.display());
+                        return std::process::ExitCode::FAILURE;
+                    }
+                }
             }
         }
     }
