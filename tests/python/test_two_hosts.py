@@ -252,11 +252,11 @@ def read_rows(path: pathlib.Path) -> list[tuple[float, ...]]:
 
 
 def read_bag(bag: pathlib.Path):
-    """(/state [(stamp_s, log_s, x, theta)], /voltage_command [(stamp_s, log_s, voltage)], counts
-    per topic of every message read, with CRCs checked)."""
+    """(/state [(stamp_s, log_s, x, theta)], /voltage_command [(stamp_s, log_s, voltage)], /imu
+    [stamp_s], counts per topic of every message read, with CRCs checked)."""
     files = sorted(bag.glob("*.mcap"))
     assert files, f"no .mcap in {bag}"
-    states, commands, counts = [], [], {}
+    states, commands, imus, counts = [], [], [], {}
     for file in files:
         with open(file, "rb") as f:
             reader = mcap_reader.make_reader(f, validate_crcs=True,
@@ -269,7 +269,9 @@ def read_bag(bag: pathlib.Path):
                     states.append((stamp, message.log_time * 1e-9, decoded.position, decoded.tilt))
                 elif channel.topic == "/voltage_command":
                     commands.append((stamp, message.log_time * 1e-9, decoded.voltage))
-    return states, commands, counts
+                elif channel.topic == "/imu":
+                    imus.append(stamp)
+    return states, commands, imus, counts
 
 
 def bag_info_counts(text: str) -> dict[str, int]:
@@ -354,7 +356,7 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
     run.plant_timing = timing_line(procs["plant_sim"])
     run.viewer = json.loads((hosts.dir / "viewer.json").read_text()) if viewer else {"count": None, "gaps": []}
     bag = hosts.dir / "bag"
-    run.bag_states, run.bag_commands, run.bag_counts = read_bag(bag)
+    run.bag_states, run.bag_commands, run.bag_imus, run.bag_counts = read_bag(bag)
     info = subprocess.run([str(BIN_DIR / "balancebot"), *shlex.split(block_lines(b["after"])[0])[1:]],
                           cwd=hosts.dir, capture_output=True, text=True)
     assert info.returncode == 0, info.stderr
@@ -404,13 +406,19 @@ def analyse_window(run: Run, w: dict) -> dict:
         "seconds": round(w["off"][0] - w["on"][1], 3),
         "rows": len(rows),
         "states_lost_by_bag": sum(1 for i in idx if not run.row_in_bag[i]),
+        # best-effort: one imu per row, stamped as its state (what a loss costs unrepaired)
+        "imus_lost_by_bag": len(rows) - sum(1 for st in run.bag_imus if on_wall <= st < end_wall),
         "max_abs_tilt_rad": max((abs(r[3]) for r in rows), default=None),
     }
     gaps = [(a, b) for a, b in run.viewer["gaps"] if b > on_wall and a < end_wall]
     out["viewer_gaps_s"] = [round(b - a, 3) for a, b in gaps]
     # the first /state at the workstation after the fault ended
     after = [g for g in gaps if g[1] >= off_wall]
-    out["viewer_resumed_after_s"] = round(after[0][1] - off_wall, 3) if after else 0.0
+    last = run.viewer.get("last_wall_s")
+    if last is None or last < off_wall:
+        out["viewer_resumed_after_s"] = None  # nothing reached the viewer after the fault
+    else:
+        out["viewer_resumed_after_s"] = round(after[0][1] - off_wall, 3) if after else 0.0
     logs = sorted(log for _s, log, _x, _t in run.bag_states if log >= off_wall)
     out["recorder_resumed_after_s"] = round(logs[0] - off_wall, 3) if logs else None
     # 0 V rows: the plant's watchdog (a controller never commands exactly 0 V to a moving robot)
@@ -474,14 +482,16 @@ def summary(run: Run) -> dict:
         "viewer_states": run.viewer["count"],
         "telemetry_kbit_s_clean": round(run.telemetry_bit_s / 1e3),
         "max_abs_tilt_rad": max(abs(r[3]) for r in run.rows),
+        "load_average_1min_at_end": os.getloadavg()[0],
     }
 
 
-def machine_fall(run: Run, before_wall: float | None = None) -> str | None:
+def machine_fall(run: Run, before_wall: float | None = None, zeros_count: bool = True) -> str | None:
     """Why a fall (|tilt| ≥ UPRIGHT_RAD, before `before_wall` if given) was the machine's doing,
-    not the link's: 0 V rows before it (the controller's stale-state cutoff or the plant's
-    watchdog, on a stretch with no fault on the link), a loop gap ≥ 20 ms, or > 1 % missed
-    deadlines. None when the robot stayed up, and when it fell without any of these (a failure)."""
+    not the link's: a gap ≥ 20 ms in the plant's loop, > 1 % missed deadlines, or (when
+    `zeros_count`: rows on which no fault was on the link) 0 V rows before it (the controller's
+    stale-state cutoff or the plant's watchdog). None when the robot stayed up, and when it fell
+    without any of these (a failure)."""
     rows = [r for r in run.rows if before_wall is None or r[0] + run.offset < before_wall]
     fall = next((i for i, r in enumerate(rows) if abs(r[3]) >= UPRIGHT_RAD), None)
     if fall is None:
@@ -489,13 +499,14 @@ def machine_fall(run: Run, before_wall: float | None = None) -> str | None:
     zeros = sum(1 for r in rows[:fall] if r[5] == 0.0 and r[3] != 0.0)
     gap = max((b[0] - a[0] for a, b in zip(rows[:fall], rows[1:fall + 1])), default=0.0)
     t = run.plant_timing
-    if zeros or gap >= 0.02 or t["missed"] > 0.01 * t["cycles"]:
+    if (zeros and zeros_count) or gap >= 0.02 or t["missed"] > 0.01 * t["cycles"]:
         return (f"fell at t = {rows[fall][0]:.3f} s after {zeros} 0 V rows, longest loop gap "
                 f"{gap * 1e3:.0f} ms, {t['missed']} of {t['cycles']} deadlines missed (load {os.getloadavg()[0]:.1f})")
     return None
 
 
-def until_conclusive(hosts: TwoHosts, make_run, before=lambda run: None, attempts: int = 3):
+def until_conclusive(hosts: TwoHosts, make_run, before=lambda run: None, attempts: int = 3,
+                     zeros_count: bool = True):
     """Runs `make_run` until its robot did not fall for the machine's reasons (see
     [`machine_fall`]; a loaded 2-core machine now and then starves the 1 kHz loops), at most
     `attempts` times; returns the run and the reasons of the attempts that were repeated."""
@@ -504,7 +515,7 @@ def until_conclusive(hosts: TwoHosts, make_run, before=lambda run: None, attempt
         hosts.dir = base / f"attempt-{n}"
         hosts.dir.mkdir()
         run = make_run()
-        why = machine_fall(run, before(run))
+        why = machine_fall(run, before(run), zeros_count)
         if why is None:
             return run, reasons
         print(f"attempt {n + 1} inconclusive: {why}")
@@ -530,8 +541,11 @@ def test_subnet_discovery_over_the_link_records_every_state(hosts, request):
     assert run.bag_info["/state"] >= len(run.rows)
     assert run.viewer["count"] >= len(run.rows), "the Cyclone viewer missed states"
     assert run.analyze.returncode == 0, run.analyze.stderr
-    metrics = json.loads(run.analyze.stdout)
-    assert f'"analysed_sample_count"' in run.analyze.stdout and metrics, run.analyze.stdout[:500]
+    # analyze's θ metrics against the bag as mcap read it: every /state, and its extremes
+    theta = next(m for m in json.loads(run.analyze.stdout) if m["signal"] == "theta")
+    assert theta["sample_count"] == run.bag_info["/state"], theta
+    tilts = [tilt for _s, _l, _x, tilt in run.bag_states]
+    assert (theta["lower_limit"], theta["upper_limit"]) == (min(tilts), max(tilts)), theta
 
 
 def test_static_peers_over_a_link_without_multicast(hosts, request):
@@ -559,7 +573,9 @@ PARTITION_30 = ("partition 30 s", "partition-on", "partition-off", 30.0, 10.0, {
 def test_faults_with_the_controller_on_the_robot(hosts, request):
     """All faults in one run, one after another: the robot must stay up through all of them."""
     plan = (LOSS_1, LOSS_10, CAP, PARTITION_2, PARTITION_30) if LONG else (LOSS_10, CAP, PARTITION_2)
-    run, retried = until_conclusive(hosts, lambda: run_two_hosts(hosts, controller_on="robot", faults=plan))
+    # a fall after 0 V rows is no excuse here: on the robot, only the link changed
+    run, retried = until_conclusive(hosts, lambda: run_two_hosts(hosts, controller_on="robot", faults=plan),
+                                    zeros_count=False)
     windows = [analyse_window(run, w) for w in run.windows]
     figures = {**summary(run), "inconclusive_attempts": retried, "windows": windows}
     report(request, figures)
