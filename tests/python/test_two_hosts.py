@@ -15,14 +15,16 @@ cannot drift from what is tested.
 - Static peers (unicast, multicast dropped by nftables): the Cyclone viewer with the robot as
   its peer sees /state; the RustDDS recorder with ROS_STATIC_PEERS does not (RustDDS 0.15.1 has
   no initial-peers list): a known failure (xfail) until it does.
-- Faults, one run per controller placement (robot, workstation), in sequence after 5 s
-  clean: 10 % loss, a bandwidth cap below the telemetry rate, a 2 s partition. Robot-side
+- Faults: 10 % loss, a bandwidth cap below the telemetry rate, a 2 s partition (nftables
+  drop-all), 2 s of link down on the robot's side; with the controller on the robot all in one
+  run after 5 s clean, with the controller on the workstation one run per fault (not link down). Robot-side
   controller: the robot stays up, no publish on the robot waits (longest < the watchdog), the
   bag stays valid and what it lost per fault is counted. Workstation-side controller: the
   plant's watchdog zeroes the motors within run.command_timeout_s of the last command it got,
   and whether the robot is caught again or falls is reported; the time until /state reaches
   the workstation again after the partition is measured.
-- BALANCEBOT_TWO_HOSTS_LONG=1 adds 1 % loss and a 30 s partition (both placements).
+- BALANCEBOT_TWO_HOSTS_LONG=1 adds 1 % loss and a 30 s partition (both placements), and link
+  down with the controller on the workstation.
 
 Every process is stopped with SIGTERM, then SIGKILL after 10 s (a failure); afterwards both
 namespaces must be empty of processes, and they are deleted on every path (a fixture
@@ -568,11 +570,13 @@ LOSS_1 = ("loss 1 %", "loss-on", "loss-off", 5.0, 2.0, {"LOSS": "1"})
 CAP = (f"cap {CAP_RATE}", "cap-on", "cap-off", 4.0, 2.0, {"RATE": CAP_RATE})
 PARTITION_2 = ("partition 2 s", "partition-on", "partition-off", 2.0, 4.0, {})
 PARTITION_30 = ("partition 30 s", "partition-on", "partition-off", 30.0, 10.0, {})
+LINK_DOWN_2 = ("link down 2 s", "linkdown-on", "linkdown-off", 2.0, 4.0, {})
 
 
 def test_faults_with_the_controller_on_the_robot(hosts, request):
     """All faults in one run, one after another: the robot must stay up through all of them."""
-    plan = (LOSS_1, LOSS_10, CAP, PARTITION_2, PARTITION_30) if LONG else (LOSS_10, CAP, PARTITION_2)
+    plan = (LOSS_1, LOSS_10, CAP, PARTITION_2, LINK_DOWN_2, PARTITION_30) if LONG else \
+        (LOSS_10, CAP, PARTITION_2, LINK_DOWN_2)
     # a fall after 0 V rows is no excuse here: on the robot, only the link changed
     run, retried = until_conclusive(hosts, lambda: run_two_hosts(hosts, controller_on="robot", faults=plan),
                                     zeros_count=False)
@@ -589,7 +593,7 @@ def test_faults_with_the_controller_on_the_robot(hosts, request):
         assert resumed is not None and resumed < 15.0, f"{w['fault']}: the recorder did not get /state again"
 
 
-WS_FAULTS = [LOSS_10, CAP, PARTITION_2] + ([LOSS_1, PARTITION_30] if LONG else [])
+WS_FAULTS = [LOSS_10, CAP, PARTITION_2] + ([LOSS_1, LINK_DOWN_2, PARTITION_30] if LONG else [])
 
 
 @pytest.mark.parametrize("fault", WS_FAULTS, ids=[f[0].replace(" ", "").replace("%", "pc") for f in WS_FAULTS])
@@ -605,7 +609,7 @@ def test_a_fault_with_the_controller_on_the_workstation(hosts, request, fault):
     clean = [r for r in run.rows if r[0] + run.offset < run.windows[0]["on"][0]]
     assert max(abs(r[3]) for r in clean) < UPRIGHT_RAD, "no balance across the link even without a fault"
     assert_bag_whole(run)
-    if fault[1] == "partition-on":
+    if fault[1] in ("partition-on", "linkdown-on"):
         assert window["zero_at_timeout_plus_20ms"], \
             f"the plant still drove the motors {COMMAND_TIMEOUT_S + 0.02} s after the partition began"
         assert window["zero_volt_from_s_after_fault"] <= window["fault_command_s"] + COMMAND_TIMEOUT_S + 0.015, window
