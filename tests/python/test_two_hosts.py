@@ -12,13 +12,13 @@ cannot drift from what is tested.
   integrated (each trajectory row's state is in the bag), the bag reads back whole (MCAP CRCs,
   `balancebot bag info` counts = the messages read), `balancebot analyze` works on it, the
   viewer saw /state.
-- Static peers (unicast, multicast dropped by nftables): the Cyclone viewer with the robot as
-  its peer sees /state; the RustDDS recorder with ROS_STATIC_PEERS does not (RustDDS 0.15.1 has
-  no initial-peers list): a known failure (xfail) until it does.
+- Static peers (ROS_STATIC_PEERS on both hosts, multicast dropped by nftables, no viewer): the
+  robot balances on its own, the workstation's recorder gets nothing (RustDDS 0.15.1 has no
+  initial-peers list): a known failure (xfail) until it does.
 - Faults: 10 % loss, a bandwidth cap below the telemetry rate, a 2 s partition (nftables
   drop-all), 2 s of link down on the robot's side; with the controller on the robot all in one
-  run after 5 s clean, with the controller on the workstation one run per fault (not link down). Robot-side
-  controller: the robot stays up, no publish on the robot waits (longest < the watchdog), the
+  run after 5 s clean, with the controller on the workstation one run per fault (not link
+  down). Robot-side controller: the robot stays up, no publish on the robot waits (longest < the watchdog), the
   bag stays valid and what it lost per fault is counted. Workstation-side controller: the
   plant's watchdog zeroes the motors within run.command_timeout_s of the last command it got,
   and whether the robot is caught again or falls is reported; the time until /state reaches
