@@ -749,6 +749,15 @@ impl Bench<'_> {
     }
 }
 
+/// The cells' scratch folder, removed on every way out of the run.
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 fn read_report(path: &Path) -> Result<TimingReport, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     TimingReport::parse(&text).ok_or_else(|| {
@@ -954,6 +963,7 @@ fn run(options: &Options) -> Result<(), String> {
     }
     let dir = std::env::temp_dir().join(format!("rt_latency-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let _scratch = Scratch(dir.clone());
     let mut bench = Bench {
         options,
         dir: dir.clone(),
@@ -1061,7 +1071,6 @@ fn run(options: &Options) -> Result<(), String> {
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
     println!(
         "rt_latency: {} rounds × {} s per cell, {:.0} s in all; load average {} at the start, {} at the end; 1 kHz everywhere\n",
         options.rounds,
