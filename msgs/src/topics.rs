@@ -17,6 +17,23 @@
 //! | service `disturbance/trigger` | `std_srvs/srv/Trigger` | services | → disturbance |
 //! | services `hw_bridge/arm`, `hw_bridge/disarm` | `std_srvs/srv/Trigger` | services | → hw_bridge |
 //!
+//! # Publishing on a control path never waits for a reader
+//! Every reliable writer a node creates returns at once when its send window is full
+//! (`WhenFull::Fail`: the sample is dropped and counted) and has a window of 65,536 samples
+//! (`rosnode::qos::RELIABLE_SEND_WINDOW`): at 1 kHz that is 65 s, longer than any DDS
+//! participant lease (RustDDS 50 s, Fast DDS 20 s, Cyclone 10 s), so a reader that stopped
+//! acknowledging (SIGSTOPped, killed, gone from the Wi-Fi) should be dropped by discovery
+//! before the window fills, and the live readers keep every sample (the test below covers
+//! 12 s of a dead reader, not a full lease). Why not best-effort for `state` and
+//! `voltage_command`: reliable is what rclcpp's defaults (and `ros2 topic echo`) match, and
+//! reliable repair over a lossy link costs the loop nothing now. Measured
+//! (`tests/tests/loop_stalls.rs`): with ros2-client's default instead (wait up to 100 ms,
+//! RustDDS's 8,192-sample window), two reliable readers SIGSTOPped then SIGKILLed stalled
+//! plant_sim's `state` publish 100–1,155 ms per call with 378 samples dropped in a 14 s run,
+//! and hw_bridge's 100 ms with 85 dropped; with this choice no sample is dropped and the
+//! longest publish that was not preempted stays below 1 ms on plant_sim, hw_bridge and the
+//! controller.
+//!
 //! # Lockstep (sim time)
 //! One control period per command, so a run is as fast as the loop can go and two runs give
 //! identical data:

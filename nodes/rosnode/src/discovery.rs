@@ -43,6 +43,23 @@ impl fmt::Display for EnvError {
 
 impl std::error::Error for EnvError {}
 
+/// Whether `peer` is what ROS 2 takes as a static peer: an IPv4 or IPv6 address or a host name
+/// (RFC 1123 labels of letters, digits and '-', dot-separated, at most 253 characters).
+fn is_peer_address(peer: &str) -> bool {
+    if peer.parse::<IpAddr>().is_ok() {
+        return true;
+    }
+    let label_ok = |label: &str| {
+        (1..=63).contains(&label.len())
+            && label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+            && !label.starts_with('-')
+            && !label.ends_with('-')
+    };
+    // A dotted quad that did not parse as an address (300.1.2.3) is a typo, not a host.
+    let all_numeric = peer.split('.').all(|l| l.chars().all(|c| c.is_ascii_digit()));
+    peer.len() <= 253 && !all_numeric && peer.split('.').all(label_ok)
+}
+
 /// The highest domain id whose ports fit in 16 bits (as ROS 2 documents for Linux).
 pub const MAX_DOMAIN_ID: u16 = 232;
 
@@ -85,7 +102,7 @@ impl DdsConfig {
             None if set("ROS_LOCALHOST_ONLY").as_deref() == Some("1") => DiscoveryRange::Localhost,
             None => DiscoveryRange::Subnet,
         };
-        let static_peers = set("ROS_STATIC_PEERS")
+        let static_peers: Vec<String> = set("ROS_STATIC_PEERS")
             .map(|peers| {
                 peers
                     .split(';')
@@ -95,6 +112,11 @@ impl DdsConfig {
                     .collect()
             })
             .unwrap_or_default();
+        if let Some(bad) = static_peers.iter().find(|p| !is_peer_address(p)) {
+            return Err(EnvError(format!(
+                "ROS_STATIC_PEERS: {bad:?} is neither an IP address nor a host name (entries are separated by ';')"
+            )));
+        }
         Ok(DdsConfig {
             domain_id,
             range,
@@ -188,5 +210,16 @@ mod tests {
         assert!(config(&[("ROS_DOMAIN_ID", "233")]).is_err());
         assert!(config(&[("ROS_DOMAIN_ID", "-1")]).is_err());
         assert!(config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")]).is_err());
+        for bad in ["not a host!", "300.1.2.3", "192.0.2.9:7400", "host_name", "-x.local"] {
+            let error = config(&[("ROS_STATIC_PEERS", &format!("10.0.0.2;{bad}"))])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                error.starts_with("ROS_STATIC_PEERS: ") && error.contains(bad),
+                "{bad}: {error}"
+            );
+        }
+        let good = config(&[("ROS_STATIC_PEERS", "192.0.2.1;fe80::1;robot-1.local")]).unwrap();
+        assert_eq!(good.static_peers.len(), 3);
     }
 }
