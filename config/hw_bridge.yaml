@@ -18,6 +18,8 @@ hw_bridge:
       duration_s: 0.0              # run length once connected (0 = until stopped)
       wait_for_disturbance: false  # accepted, ignored
       trajectory_csv: ""           # estimated t,x,x_dot,theta,theta_dot,voltage (empty: none)
+      realtime_priority: 0         # SCHED_FIFO 1..99 for the node's threads (0: default scheduler)
+      lock_memory: false           # mlockall: no page of the node is ever swapped out
     safety:
       arm_max_tilt_rad: 0.15       # an arm request is granted only this close to upright
       cutoff_tilt_rad: 0.6         # beyond: disarm (needs a new arm)
