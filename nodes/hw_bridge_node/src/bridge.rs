@@ -40,7 +40,7 @@ use hw_bridge::safety::{
 use hw_bridge::units::TimestampUnwrapper;
 use plant_sim::State;
 use plant_sim::trajectory::{Sample, Trajectory};
-use rosnode::rt::{LatencyHistogram, TimingReport};
+use rosnode::rt::{LatencyHistogram, StallEvent, StallLog, TimingReport};
 use rosnode::topics::{
     self, DISTURBANCE, IMU, JOINT_STATES, READY_LINE_PREFIX, STATE, VOLTAGE_COMMAND,
 };
@@ -257,13 +257,9 @@ impl Bridge {
             ),
         );
         while !stop.is_set() {
-            // Wait for the port, a DDS sample or the next tick. A tick is handled on the first
-            // pass at or after its time and wakes the loop by itself only half a period
-            // late: at 1 kHz the IMU frames and commands come every period anyway, and a
-            // wake-up of its own costs as much as the tick's work (every timeout of the
-            // supervisor is ≥ 10 periods). Heartbeats and status are far slower than the
-            // tick and are looked at on every pass.
-            let until = (next_tick + period / 2).min(next_heartbeat);
+            // Wait for the port, a DDS sample or the next tick. Heartbeats and status are far
+            // slower than the tick and are looked at on every pass.
+            let until = next_tick.min(next_heartbeat);
             let timeout = until.saturating_duration_since(Instant::now());
             let fd = self.link.as_ref().map(SerialLink::raw_fd);
             let port_ready = match self.waiter.wait_fd(fd, timeout) {
@@ -356,7 +352,7 @@ impl Bridge {
                 self.io.status.stats().clone(),
             ],
             wake_histogram_us: self.ticks.lateness.nonzero_buckets_us(),
-            late_wakeups: Vec::new(),
+            late_wakeups: self.ticks.late.events().to_vec(),
         };
         rosnode::outln!("{}", report.line());
         rosnode::outln!(
@@ -931,12 +927,14 @@ impl Bridge {
 }
 
 /// The loop's ticks: how late each was handled after its time (the wait ends at it, unless
-/// serial or DDS work was in the way), and how many came later than one period.
+/// serial or DDS work was in the way), how many came later than one period, and when the
+/// ones over 1 ms were (so that a benchmark can tell the machine's stalls from the node's).
 struct TickTiming {
     period: Duration,
     ticks: u64,
     missed: u64,
     lateness: LatencyHistogram,
+    late: StallLog,
 }
 
 impl TickTiming {
@@ -946,12 +944,17 @@ impl TickTiming {
             ticks: 0,
             missed: 0,
             lateness: LatencyHistogram::new(),
+            late: StallLog::default(),
         }
     }
 
     fn tick(&mut self, late: Duration) {
         self.ticks += 1;
-        self.lateness.record(late.as_nanos() as u64);
+        let late_ns = late.as_nanos() as u64;
+        self.lateness.record(late_ns);
+        let now_ns = rosnode::rt::monotonic_ns();
+        self.late
+            .note(now_ns.saturating_sub(late_ns), late_ns, StallEvent::WAKE);
         if late > self.period {
             self.missed += 1;
         }
