@@ -41,6 +41,72 @@ const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(5);
 /// Realtime: how soon the watchdog looks again when it woke just before the staleness limit.
 const WATCHDOG_RECHECK: Duration = Duration::from_micros(50);
 
+/// Realtime: a state stamped further than this ahead of the system clock is refused. Without
+/// it one state stamped in the far future (sec = 2³¹−1) would make every later real state
+/// "out of order" and so starve the loop; the margin leaves room for clock skew between hosts.
+const FUTURE_STAMP_LIMIT: Duration = Duration::from_secs(5);
+
+/// SetStrategy requests answered per housekeeping pass (realtime): a flood waits in its DDS
+/// queue instead of holding the loop away from the states.
+const SET_STRATEGY_PER_PASS: usize = 8;
+
+/// Inputs the node refused (or only counted), reported on `controller/status` as diagnostic
+/// entries so a hostile or broken peer shows without reading the log.
+#[derive(Debug, Default)]
+struct InputCounters {
+    /// States with a non-finite field: not stepped, not answered.
+    rejected_states: u64,
+    /// States stamped more than [`FUTURE_STAMP_LIMIT`] ahead of the system clock: refused.
+    future_states: u64,
+    /// States older than the newest answered: ignored.
+    out_of_order_states: u64,
+    /// States with the newest answered stamp again: not answered twice.
+    duplicate_states: u64,
+    /// Disturbances with a non-finite position offset: ignored.
+    rejected_disturbances: u64,
+    /// Parameter sets refused (by validation or when applied).
+    rejected_parameter_sets: u64,
+    /// Parameter sets applied.
+    applied_parameter_sets: u64,
+    /// SetStrategy requests received, and those answered `success = false`.
+    set_strategy_requests: u64,
+    rejected_set_strategy_requests: u64,
+}
+
+impl InputCounters {
+    fn entries(&self) -> [(&'static str, u64); 9] {
+        [
+            ("rejected_states", self.rejected_states),
+            ("future_states", self.future_states),
+            ("out_of_order_states", self.out_of_order_states),
+            ("duplicate_states", self.duplicate_states),
+            ("rejected_disturbances", self.rejected_disturbances),
+            ("rejected_parameter_sets", self.rejected_parameter_sets),
+            ("applied_parameter_sets", self.applied_parameter_sets),
+            ("set_strategy_requests", self.set_strategy_requests),
+            (
+                "rejected_set_strategy_requests",
+                self.rejected_set_strategy_requests,
+            ),
+        ]
+    }
+
+    fn describe(&self) -> String {
+        self.entries()
+            .iter()
+            .map(|(name, value)| format!("{name}={value}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// True when every field of `state` the control law reads is finite.
+fn state_is_finite(state: &StateEstimate) -> bool {
+    [state.position, state.velocity, state.tilt, state.tilt_rate]
+        .iter()
+        .all(|v| v.is_finite())
+}
+
 /// Everything the loops read and write.
 struct Io {
     /// Also serves the parameter services (declared parameters, validated by the gate).
@@ -56,6 +122,7 @@ struct Io {
     period_s: f64,
     stop: rosnode::StopFlag,
     ready: bool,
+    counters: InputCounters,
 }
 
 /// Runs the node until SIGINT/SIGTERM. `Ok(false)`: `--help` or `--version` was printed.
@@ -171,6 +238,7 @@ pub fn run() -> Result<bool, String> {
         period_s,
         stop,
         ready: false,
+        counters: InputCounters::default(),
     };
     match io.run.time_mode {
         TimeMode::Lockstep => io.lockstep(),
@@ -239,28 +307,41 @@ impl Io {
         }
     }
 
-    /// Parameter sets accepted or refused since the last call, applied in order.
+    /// Parameter sets accepted or refused since the last call. Each accepted set carries the
+    /// whole configuration, so only the newest is applied: a flood of sets costs the loop one
+    /// reconfiguration per call, not one per set (the ones it superseded count as applied).
     fn apply_parameter_events(&mut self) {
+        let mut newest = None;
         while let Ok(event) = self.parameter_events.try_recv() {
             match event {
                 ParameterEvent::Applied { name, config } => {
-                    if let Err(e) = self.control.reconfigure(*config) {
-                        self.control.reject(format!("set {name}: {e}"));
-                    } else {
-                        self.node
-                            .log(LogLevel::Info, &format!("parameter {name} set"));
+                    if newest.replace((name, config)).is_some() {
+                        self.counters.applied_parameter_sets += 1;
                     }
                 }
-                ParameterEvent::Rejected(why) => self.control.reject(why),
+                ParameterEvent::Rejected(why) => {
+                    self.counters.rejected_parameter_sets += 1;
+                    self.control.reject(why)
+                }
+            }
+        }
+        if let Some((name, config)) = newest {
+            if let Err(e) = self.control.reconfigure(*config) {
+                self.counters.rejected_parameter_sets += 1;
+                self.control.reject(format!("set {name}: {e}"));
+            } else {
+                self.counters.applied_parameter_sets += 1;
+                self.node
+                    .log(LogLevel::Info, &format!("parameter {name} set"));
             }
         }
         self.log_pending();
     }
 
-    /// Answers every pending SetStrategy request (through the `strategy` parameter, so the
-    /// parameter and the running strategy never disagree).
-    fn serve_set_strategy(&mut self) {
-        loop {
+    /// Answers pending SetStrategy requests, at most `limit` (through the `strategy`
+    /// parameter, so the parameter and the running strategy never disagree).
+    fn serve_set_strategy(&mut self, limit: usize) {
+        for _ in 0..limit {
             let (id, request) = match self.set_strategy.receive_request() {
                 Ok(Some(request)) => request,
                 Ok(None) => break,
@@ -270,7 +351,11 @@ impl Io {
                     continue;
                 }
             };
+            self.counters.set_strategy_requests += 1;
             let response = self.set_strategy_response(&request.strategy);
+            if !response.success {
+                self.counters.rejected_set_strategy_requests += 1;
+            }
             if let Err(e) = self.set_strategy.send_response(id, response) {
                 self.node
                     .log(LogLevel::Warn, &format!("SetStrategy response: {e:?}"));
@@ -333,7 +418,11 @@ impl Io {
     }
 
     fn publish_status(&mut self, stamp: Time, loop_period_s: f64) {
-        let status = self.control.status(Header::new(stamp, ""), loop_period_s);
+        let mut status = self.control.status(Header::new(stamp, ""), loop_period_s);
+        for (name, value) in self.counters.entries() {
+            status.diagnostic_names.push(name.to_string());
+            status.diagnostic_values.push(value as f64);
+        }
         self.status.publish_logged(&self.node, status);
     }
 
@@ -399,7 +488,7 @@ impl Io {
                 }
             }
             // Services after the answer: the plant waits for the command, not for them.
-            self.serve_set_strategy();
+            self.serve_set_strategy(usize::MAX);
             self.log_pending();
             if !took_a_state {
                 // Woken by a state or a disturbance; the timeout keeps services and
@@ -463,6 +552,7 @@ impl Io {
                     if disturbance.position_offset.is_finite() {
                         keep(disturbance.header.stamp, disturbance.position_offset);
                     } else {
+                        self.counters.rejected_disturbances += 1;
                         self.control.reject(format!(
                             "disturbance position_offset not finite: {}",
                             disturbance.position_offset
@@ -502,6 +592,35 @@ impl Io {
                     let received = Instant::now();
                     let woken_ns = timing.taken(waiter.take_woken_ns());
                     self.mark_ready();
+                    if !state_is_finite(&state) {
+                        // Refused whole: not stepped (the output stays what the last good
+                        // state gave), not answered, and not the newest for the stamp order.
+                        self.counters.rejected_states += 1;
+                        self.node.log(
+                            LogLevel::Warn,
+                            &format!(
+                                "state stamped {:.3} s with a non-finite field refused ({} so far)",
+                                state.header.stamp.as_secs_f64(),
+                                self.counters.rejected_states
+                            ),
+                        );
+                        continue;
+                    }
+                    let future_limit =
+                        wall_clock_stamp().as_secs_f64() + FUTURE_STAMP_LIMIT.as_secs_f64();
+                    if state.header.stamp.as_secs_f64() > future_limit {
+                        self.counters.future_states += 1;
+                        self.node.log(
+                            LogLevel::Warn,
+                            &format!(
+                                "state stamped {:.3} s is more than {} s ahead of the system clock: refused ({} so far)",
+                                state.header.stamp.as_secs_f64(),
+                                FUTURE_STAMP_LIMIT.as_secs(),
+                                self.counters.future_states
+                            ),
+                        );
+                        continue;
+                    }
                     let repeated = newest
                         .as_ref()
                         .is_some_and(|(m, _)| m.header.stamp == state.header.stamp);
@@ -511,7 +630,7 @@ impl Io {
                     if out_of_order {
                         // Older than one already answered (a reliable repair after a link
                         // outage): answering it now would command from the past.
-                        timing.out_of_order += 1;
+                        self.counters.out_of_order_states += 1;
                         self.node.log(
                             LogLevel::Warn,
                             &format!(
@@ -522,7 +641,9 @@ impl Io {
                         );
                         continue;
                     }
-                    if !repeated {
+                    if repeated {
+                        self.counters.duplicate_states += 1;
+                    } else {
                         self.drain_disturbances(None, |_, offset| offset_m = offset);
                         let output =
                             self.control
@@ -552,7 +673,7 @@ impl Io {
             }
             let now = Instant::now();
             if now >= next_housekeeping {
-                self.serve_set_strategy();
+                self.serve_set_strategy(SET_STRATEGY_PER_PASS);
                 next_housekeeping = now + HOUSEKEEPING_PERIOD;
             }
             if now >= next_watchdog {
@@ -604,7 +725,7 @@ impl Io {
         };
         rosnode::outln!("{}", report.line());
         rosnode::outln!(
-            "controller realtime: {} states answered, {} later than one period after they arrived; wake-up latency {}; state to command {}; longest publish {:.3} ms (longest that waited in DDS {:.3} ms), {} dropped; {} out-of-order states ignored",
+            "controller realtime: {} states answered, {} later than one period after they arrived; wake-up latency {}; state to command {}; longest publish {:.3} ms (longest that waited in DDS {:.3} ms), {} dropped; inputs: {}",
             timing.answers,
             timing.missed,
             report.wake_latency,
@@ -612,7 +733,7 @@ impl Io {
             report.longest_publish_us() / 1e3,
             report.longest_blocked_publish_us() / 1e3,
             report.dropped(),
-            timing.out_of_order
+            self.counters.describe()
         );
     }
 }
@@ -627,7 +748,6 @@ struct RealtimeTiming {
     late: StallLog,
     answers: u64,
     missed: u64,
-    out_of_order: u64,
 }
 
 impl RealtimeTiming {
@@ -639,7 +759,6 @@ impl RealtimeTiming {
             late: StallLog::default(),
             answers: 0,
             missed: 0,
-            out_of_order: 0,
         }
     }
 

@@ -182,6 +182,7 @@ pub fn run(
     let disturbances: Mailbox<DisturbanceIn> = Mailbox::default();
     let io_thread = std::thread::current();
     let mut trajectory = Trajectory::default();
+    let mut refused = RefusedInputs::default();
     let started = Instant::now();
     let result = std::thread::scope(|scope| {
         let loop_thread = std::thread::Builder::new()
@@ -203,7 +204,7 @@ pub fn run(
                 )
             })
             .expect("starting the plant's loop thread");
-        io_loop(
+        refused = io_loop(
             shell,
             &from_loop,
             &commands,
@@ -256,6 +257,7 @@ pub fn run(
         report.dropped(),
         result.held_s,
     );
+    summary.push_str(&format!("; inputs: {}", refused.describe()));
     if result.channel_full > 0 {
         summary.push_str(&format!(
             "; {} states not handed to the I/O thread (its queue was full)",
@@ -288,8 +290,30 @@ impl LoopChannel {
     }
 }
 
+/// Inputs the I/O thread refused before they reached the loop (or only counted), for the stop
+/// summary (`inputs: name=count …`): plant_sim has no status topic.
+#[derive(Debug, Default)]
+struct RefusedInputs {
+    /// Voltage commands with a non-finite voltage: refused, the previous command stays.
+    non_finite_commands: u64,
+    /// Voltage commands stamped earlier than the one before (counted only: the plant applies
+    /// the newest to arrive).
+    commands_stamped_backwards: u64,
+    /// Disturbances with a non-finite field: ignored.
+    non_finite_disturbances: u64,
+}
+
+impl RefusedInputs {
+    fn describe(&self) -> String {
+        format!(
+            "non_finite_commands={} commands_stamped_backwards={} non_finite_disturbances={}",
+            self.non_finite_commands, self.commands_stamped_backwards, self.non_finite_disturbances
+        )
+    }
+}
+
 /// The I/O thread: publishes what the loop hands over, takes the inputs into the mailboxes,
-/// logs; returns once the loop thread has finished.
+/// logs; returns what it refused once the loop thread has finished.
 fn io_loop(
     shell: &mut Shell,
     from_loop: &Receiver<FromLoop>,
@@ -298,8 +322,10 @@ fn io_loop(
     trajectory: &mut Trajectory,
     loop_thread: &std::thread::ScopedJoinHandle<'_, LoopResult>,
     run_config: &RunConfig,
-) {
+) -> RefusedInputs {
+    let mut refused = RefusedInputs::default();
     let waiter = Waiter::new();
+    let mut newest_command_stamp: Option<Time> = None;
     let mut logged_start = false;
     loop {
         let mut finished = false;
@@ -365,10 +391,29 @@ fn io_loop(
             }
         }
         if finished || loop_thread.is_finished() {
-            return;
+            return refused;
         }
         let now = Instant::now();
-        if let Some(command) = shell.take_commands(Some(&waiter)).last() {
+        let mut newest_command = None;
+        for command in shell.take_commands(Some(&waiter)) {
+            if !command.voltage.is_finite() {
+                refused.non_finite_commands += 1;
+                shell.log(
+                    LogLevel::Warn,
+                    &format!(
+                        "non-finite input (voltage command {}) refused before the plant ({} so far), the previous command stays",
+                        command.voltage, refused.non_finite_commands
+                    ),
+                );
+                continue;
+            }
+            if newest_command_stamp.is_some_and(|newest| command.header.stamp < newest) {
+                refused.commands_stamped_backwards += 1;
+            }
+            newest_command_stamp = Some(command.header.stamp);
+            newest_command = Some(command);
+        }
+        if let Some(command) = newest_command {
             commands.put(
                 CommandIn {
                     voltage_v: command.voltage,
@@ -381,9 +426,13 @@ fn io_loop(
             if disturbance_is_finite(&disturbance) {
                 disturbances.put(disturbance_in(&disturbance), now);
             } else {
+                refused.non_finite_disturbances += 1;
                 shell.log(
                     LogLevel::Warn,
-                    "disturbance with a non-finite force, torque or voltage: ignored",
+                    &format!(
+                        "disturbance with a non-finite field: ignored ({} so far)",
+                        refused.non_finite_disturbances
+                    ),
                 );
             }
         }

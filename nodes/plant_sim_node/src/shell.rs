@@ -180,12 +180,15 @@ impl Shell {
     }
 }
 
-/// True when the fields of `disturbance` that reach the plant are all finite.
+/// True when the numeric fields of `disturbance` are all finite (those that reach the plant
+/// and those it records).
 pub fn disturbance_is_finite(disturbance: &AppliedDisturbance) -> bool {
     [
         disturbance.body_force,
         disturbance.pitch_torque,
         disturbance.voltage,
+        disturbance.value,
+        disturbance.position_offset,
     ]
     .iter()
     .all(|v| v.is_finite())
