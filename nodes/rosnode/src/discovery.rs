@@ -56,7 +56,9 @@ fn is_peer_address(peer: &str) -> bool {
             && !label.ends_with('-')
     };
     // A dotted quad that did not parse as an address (300.1.2.3) is a typo, not a host.
-    let all_numeric = peer.split('.').all(|l| l.chars().all(|c| c.is_ascii_digit()));
+    let all_numeric = peer
+        .split('.')
+        .all(|l| l.chars().all(|c| c.is_ascii_digit()));
     peer.len() <= 253 && !all_numeric && peer.split('.').all(label_ok)
 }
 
@@ -210,7 +212,13 @@ mod tests {
         assert!(config(&[("ROS_DOMAIN_ID", "233")]).is_err());
         assert!(config(&[("ROS_DOMAIN_ID", "-1")]).is_err());
         assert!(config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "lan")]).is_err());
-        for bad in ["not a host!", "300.1.2.3", "192.0.2.9:7400", "host_name", "-x.local"] {
+        for bad in [
+            "not a host!",
+            "300.1.2.3",
+            "192.0.2.9:7400",
+            "host_name",
+            "-x.local",
+        ] {
             let error = config(&[("ROS_STATIC_PEERS", &format!("10.0.0.2;{bad}"))])
                 .unwrap_err()
                 .to_string();
