@@ -10,14 +10,17 @@ Hostile input, all of the right types (issue 15, item 4):
 * `controller/set_strategy` (rmw_cyclonedds framing): 2,000 requests written back to back,
   half for the active strategy, half for unknown ones;
 * `voltage_limit_v` parameter sets at ~1 kHz for 3 s (rclpy AsyncParameterClient, a separate
-  process on rmw_fastrtps_cpp), alternating valid values and refused ones (NaN, −1).
+  process on rmw_fastrtps_cpp), alternating valid values and refused ones (NaN, −1); the
+  controller checks 200 a second at most and refuses the rest with that reason.
 
 Properties, against a clean baseline run of the same loop (same processes and peers, no
 hostile samples):
 * each node keeps its loop period: missed deadlines (the `balancebot-timing` line each prints
-  when it stops) ≤ baseline + 1 % of its cycles; an attempt spoiled by machine noise is run
-  again once (baseline and hostile both), as tests/tests/loop_stalls.rs does;
-* the robot stays up: every trajectory row finite, |θ| < 0.25 rad throughout;
+  when it stops) ≤ baseline + 1 % of its cycles; a spoiled attempt is run again (baseline and
+  hostile both, at most 3 attempts, none begun after 55 s), as tests/tests/loop_stalls.rs does;
+* the robot stays up: every trajectory row finite, |θ| < 0.25 rad throughout. A fall in a run
+  whose plant loop stalled > 50 ms (it then integrates the stalled periods open loop) counts as
+  a spoiled attempt, not a failure; any other fall fails at once;
 * nothing crashes: both nodes exit 0;
 * each node refuses and counts: the controller's `controller/status` diagnostic entries and
   plant_sim's stop summary (`inputs: …`; it has no status topic) count what was sent.
@@ -50,6 +53,7 @@ MAX_TILT_RAD = 0.25
 MISSED_ALLOWANCE = 0.01  # of the cycles, over the baseline's misses
 STALL_US = 50_000  # a plant wake-up this late is a stall of the machine (spoils the attempt)
 MAX_ATTEMPTS = 3
+FIFO_PRIORITY = 50
 RETRY_BEFORE_S = 55.0  # no further attempt after this long (the test stays ≲ 90 s)
 
 # The parameter client: its own process and RMW (rclpy's rmw_fastrtps_cpp from the Jazzy
@@ -93,18 +97,34 @@ PARAM_PEER = textwrap.dedent(r'''
     while time.monotonic() < drain_until and not all(f.done() for _, f in futures):
         executor.spin_once(timeout_sec=0.01)
     tally = {"sent": len(futures), "sent_valid": sum(v for v, _ in futures), "seconds": sent_s,
-             "answered": 0, "successful": 0, "refused": 0, "wrong": 0}
+             "answered": 0, "successful": 0, "refused": 0, "throttled": 0, "wrong": 0}
     for valid, future in futures:
         if not future.done() or future.result() is None:
             continue
         tally["answered"] += 1
-        ok = all(r.successful for r in future.result().results)
+        results = future.result().results
+        ok = all(r.successful for r in results)
+        throttled = not ok and all("faster than" in r.reason for r in results)
         tally["successful" if ok else "refused"] += 1
-        tally["wrong"] += ok != valid
+        tally["throttled"] += throttled
+        # a valid set may be refused only by the rate limit, an invalid one never accepted
+        tally["wrong"] += (ok and not valid) or (not ok and valid and not throttled)
     print(json.dumps(tally), flush=True)
     node.destroy_node()
     rclpy.shutdown()
 ''')
+
+
+def fifo_priority() -> int:
+    """The SCHED_FIFO priority both nodes run at (`run.realtime_priority`, as a deployment
+    would), so that the test's own peers (Python, at normal priority) do not starve them: what
+    is measured is how the nodes handle hostile input. 0 (the default scheduler) where the
+    machine does not allow SCHED_FIFO."""
+    try:
+        allowed = subprocess.run(["chrt", "-f", str(FIFO_PRIORITY), "true"], capture_output=True).returncode == 0
+    except OSError:
+        allowed = False
+    return FIFO_PRIORITY if allowed else 0
 
 
 def jazzy_available() -> bool:
@@ -300,11 +320,12 @@ def closed_loop(cdds, tmp_path, label: str, hostile: bool) -> dict:
         if hostile:
             peer = ParamPeer(bus.domain, folder / "param_peer.py")
         csv_path = folder / "trajectory.csv"
-        controller = bus.start("controller", {"controller": {}}, "run.time_mode:=realtime",
+        priority = f"run.realtime_priority:={fifo_priority()}"
+        controller = bus.start("controller", {"controller": {}}, "run.time_mode:=realtime", priority,
                                "run.service_framing:=cyclone", "run.status_period_s:=0.05", "voltage_limit_v:=12.0")
         plant = bus.start(
             "plant_sim", {"plant_sim": {"voltage_saturation": True, "initial_state": {"tilt_rad": TILT0}}},
-            "run.time_mode:=realtime", "run.control_period_s:=0.001", f"run.duration_s:={RUN_S}",
+            "run.time_mode:=realtime", priority, "run.control_period_s:=0.001", f"run.duration_s:={RUN_S}",
             f"run.trajectory_csv:={csv_path}",
         )
         assert cyclone.matched(), f"Cyclone endpoints did not match; controller: {controller.stderr[-5:]}"
@@ -401,7 +422,7 @@ def timing_spoiled(baseline: dict, hostile: dict) -> list[str]:
 
 def figures(run: dict) -> str:
     p, c = run["plant_timing"], run["controller_timing"]
-    return (f"{run['label']}: plant {p['cycles']} cycles, {p['missed']} missed, wake p99 {p['wake_latency']['p99_us']:.0f} µs "
+    return (f"{run['label']} [{p['options']}]: plant {p['cycles']} cycles, {p['missed']} missed, wake p99 {p['wake_latency']['p99_us']:.0f} µs "
             f"max {p['wake_latency']['max_us']:.0f} µs; controller {c['cycles']} answers, {c['missed']} missed, "
             f"wake p99 {c['wake_latency']['p99_us']:.0f} µs max {c['wake_latency']['max_us']:.0f} µs")
 
@@ -495,15 +516,16 @@ def check_refusals(baseline: dict, hostile: dict):
     assert diag["set_strategy_requests"] <= SERVICE_FLOOD
     print(f"SetStrategy: {SERVICE_FLOOD} sent, {len(mine)} replies ({refused_replies} refusals); "
           f"node counted {diag['set_strategy_requests']:.0f} requests, {diag['rejected_set_strategy_requests']:.0f} refused")
-    # Parameter sets: every answer right, the counts match the answers.
+    # Parameter sets: every answer right, the counts match the answers; beyond its rate the
+    # controller refuses sets unchecked (the reason says so).
     params = hostile["params"]
     assert params["answered"] > 0 and params["wrong"] == 0, params
-    # A set whose answer was lost may still have been made, and an applied set counts only if
-    # it changed the value (two valid ones in a row, the refused one between lost, do not).
+    assert params["successful"] > 0 and params["throttled"] > 0, params
+    # A set whose answer was lost may still have been made or refused, and an applied set
+    # counts only if it changed the value (the same valid value twice in a row does not).
     unanswered = params["sent"] - params["answered"]
     assert params["refused"] <= diag["rejected_parameter_sets"] <= params["refused"] + unanswered, (diag, params)
-    assert (params["successful"] - unanswered <= diag["applied_parameter_sets"]
-            <= params["successful"] + unanswered), (diag, params)
+    assert 0 < diag["applied_parameter_sets"] <= params["successful"] + unanswered, (diag, params)
     # Logs stay throttled: far fewer lines than refusals.
     refusals = sum(sent.values())
     for node in ("controller_stderr", "plant_stderr"):

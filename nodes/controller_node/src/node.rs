@@ -46,9 +46,10 @@ const WATCHDOG_RECHECK: Duration = Duration::from_micros(50);
 /// "out of order" and so starve the loop; the margin leaves room for clock skew between hosts.
 const FUTURE_STAMP_LIMIT: Duration = Duration::from_secs(5);
 
-/// SetStrategy requests answered per housekeeping pass (realtime): a flood waits in its DDS
-/// queue instead of holding the loop away from the states.
-const SET_STRATEGY_PER_PASS: usize = 8;
+/// SetStrategy requests answered per housekeeping pass (realtime): a switch checks and builds
+/// a configuration on the loop's thread (about a millisecond), so a flood waits in its DDS
+/// queue (keep-last, the rest dropped there) instead of holding the loop away from the states.
+const SET_STRATEGY_PER_PASS: usize = 2;
 
 /// Inputs the node refused (or only counted), reported on `controller/status` as diagnostic
 /// entries so a hostile or broken peer shows without reading the log.
@@ -111,6 +112,8 @@ fn state_is_finite(state: &StateEstimate) -> bool {
 struct Io {
     /// Also serves the parameter services (declared parameters, validated by the gate).
     node: RosNode,
+    /// The node's own parameter sets (SetStrategy) go through it outside its rate limit.
+    gate: Arc<ParameterGate>,
     parameter_events: Receiver<ParameterEvent>,
     states: Subscription<StateEstimate>,
     disturbances: Subscription<AppliedDisturbance>,
@@ -159,6 +162,7 @@ pub fn run() -> Result<bool, String> {
     let early_run: RunConfig = early.read(&node_name, "run").map_err(|e| e.to_string())?;
     early_run.realtime_options().apply()?;
     let (sender, parameter_events) = mpsc::channel();
+    let mut own_gate = None;
     // The gate validates and applies parameter sets; it needs the merged parameters, which
     // exist only once rosnode has read the files, so it is made inside the options hook.
     let mut node = RosNode::with_node_options(setup, &ros_args, |options, parameters, name| {
@@ -167,10 +171,12 @@ pub fn run() -> Result<bool, String> {
             .design_model()
             .map_err(|e| params::ConfigError::new(format!("design model: run.{e}")))?;
         let gate = ParameterGate::new(name, parameters.clone(), model, sender);
+        own_gate = Some(Arc::clone(&gate));
         parameter_options(options, parameters, name, &gate)
             .map_err(|e| rosnode::NodeError::Config(params::ConfigError::new(e)))
     })
     .map_err(|e| e.to_string())?;
+    let gate = own_gate.ok_or("the parameter gate was not made")?;
     let run: RunConfig = node.read_params("run").map_err(|e| e.to_string())?;
     let config = ControllerConfig::read(node.parameters(), node.name(), &["run"])
         .map_err(|e| e.to_string())?;
@@ -227,6 +233,7 @@ pub fn run() -> Result<bool, String> {
     );
     let mut io = Io {
         node,
+        gate,
         parameter_events,
         states,
         disturbances,
@@ -374,20 +381,25 @@ impl Io {
                 message,
             };
         };
+        // Sets made through the parameter services first, so `before` is what they left.
+        self.apply_parameter_events();
         let before = self.control.strategy();
-        let set = self.node.inner().set_parameter(
-            "strategy",
-            ParameterValue::String(strategy.name().to_string()),
-        );
+        if before == strategy {
+            // The `strategy` parameter already says so: nothing to check or set.
+            return SetStrategyResponse {
+                success: true,
+                message: format!("{} already active", strategy.name()),
+            };
+        }
+        let value = ParameterValue::String(strategy.name().to_string());
+        let gate = Arc::clone(&self.gate);
+        let node = &mut self.node;
+        let set = gate.own_set(|| node.inner().set_parameter("strategy", value));
         self.apply_parameter_events();
         match set {
             Ok(()) if self.control.strategy() == strategy => SetStrategyResponse {
                 success: true,
-                message: if before == strategy {
-                    format!("{} already active", strategy.name())
-                } else {
-                    format!("{} → {} (bumpless)", before.name(), strategy.name())
-                },
+                message: format!("{} → {} (bumpless)", before.name(), strategy.name()),
             },
             Ok(()) => SetStrategyResponse {
                 success: false,

@@ -15,8 +15,46 @@ use params::ParameterSet;
 use plant_sim::linearize::LinearModel;
 use ros2_client::ParameterValue;
 use serde_yaml_ng::Value;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Parameter sets validated per second at most, with bursts up to as many (a whole parameter
+/// file at once fits). Each set costs a copy of the parameters and a configuration check, a
+/// millisecond or so of CPU: 1,000 sets a second took 70 % of a core on a 2-core machine and
+/// made the realtime loops there miss deadlines. Sets beyond the rate are refused, counted and
+/// answered with the reason.
+pub const PARAMETER_SETS_PER_S: f64 = 200.0;
+
+/// A token bucket of [`PARAMETER_SETS_PER_S`].
+#[derive(Debug)]
+struct RateLimit {
+    tokens: f64,
+    refilled: Instant,
+}
+
+impl RateLimit {
+    fn new(now: Instant) -> RateLimit {
+        RateLimit {
+            tokens: PARAMETER_SETS_PER_S,
+            refilled: now,
+        }
+    }
+
+    /// True when one more set may be validated at `now`.
+    fn take(&mut self, now: Instant) -> bool {
+        let elapsed_s = now.saturating_duration_since(self.refilled).as_secs_f64();
+        self.tokens = (self.tokens + elapsed_s * PARAMETER_SETS_PER_S).min(PARAMETER_SETS_PER_S);
+        self.refilled = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
 
 /// The keys the loop reads at start-up only.
 const FIXED_AT_START: &[&str] = &["control_period_s"];
@@ -147,6 +185,9 @@ pub struct ParameterGate {
     /// The accepted parameters so far (files, overrides, then every applied set).
     accepted: Mutex<ParameterSet>,
     events: Mutex<Sender<ParameterEvent>>,
+    limit: Mutex<RateLimit>,
+    /// Set while the node itself sets a parameter (SetStrategy, already paced by its loop).
+    own_set: AtomicBool,
 }
 
 impl ParameterGate {
@@ -161,7 +202,27 @@ impl ParameterGate {
             model,
             accepted: Mutex::new(parameters),
             events: Mutex::new(events),
+            limit: Mutex::new(RateLimit::new(Instant::now())),
+            own_set: AtomicBool::new(false),
         })
+    }
+
+    /// Runs `set` (the node setting one of its own parameters) outside the rate limit.
+    pub fn own_set<T>(&self, set: impl FnOnce() -> T) -> T {
+        self.own_set.store(true, Ordering::SeqCst);
+        let result = set();
+        self.own_set.store(false, Ordering::SeqCst);
+        result
+    }
+
+    fn within_rate(&self) -> bool {
+        if self.own_set.load(Ordering::SeqCst) {
+            return true;
+        }
+        match self.limit.lock() {
+            Ok(mut limit) => limit.take(Instant::now()),
+            Err(poisoned) => poisoned.into_inner().take(Instant::now()),
+        }
     }
 
     fn current(&self) -> ParameterSet {
@@ -208,6 +269,13 @@ impl ParameterGate {
 
     /// ros2-client's validator: accept `name := value` if the resulting configuration builds.
     pub fn validate(&self, name: &str, value: &ParameterValue) -> Result<(), String> {
+        if !self.within_rate() {
+            let why = format!(
+                "refused: parameter sets arrive faster than {PARAMETER_SETS_PER_S} per second"
+            );
+            self.send(ParameterEvent::Rejected(format!("set {name}: {why}")));
+            return Err(why);
+        }
         self.candidate(name, value).map(|_| ()).inspect_err(|why| {
             self.send(ParameterEvent::Rejected(format!("set {name}: {why}")));
         })
@@ -236,6 +304,45 @@ mod tests {
     use std::sync::mpsc;
 
     const PARAMS: &str = balancebot_config::NODE_PRESET.text;
+
+    #[test]
+    fn parameter_sets_beyond_the_rate_are_refused_until_the_bucket_refills() {
+        let t0 = Instant::now();
+        let mut limit = RateLimit::new(t0);
+        let burst = PARAMETER_SETS_PER_S as usize;
+        assert!((0..burst).all(|_| limit.take(t0)));
+        assert!(!limit.take(t0));
+        // 10 ms later: two more (200/s), then refused again
+        let later = t0 + std::time::Duration::from_millis(10);
+        assert!(limit.take(later) && limit.take(later));
+        assert!(!limit.take(later));
+        // a long pause refills it to the burst, not beyond
+        let much_later = t0 + std::time::Duration::from_secs(60);
+        assert_eq!(
+            (0..2 * burst).filter(|_| limit.take(much_later)).count(),
+            burst
+        );
+    }
+
+    #[test]
+    fn a_flood_of_sets_is_refused_with_the_reason_and_the_nodes_own_sets_pass() {
+        let (gate, events) = gate();
+        let value = ParameterValue::Double(11.0);
+        // Checked sets take far less than 1/200 s each: a refusal comes after about the burst.
+        let why = (0..20 * PARAMETER_SETS_PER_S as usize)
+            .find_map(|_| gate.validate("voltage_limit_v", &value).err())
+            .expect("a refusal");
+        assert!(why.contains("faster than"), "{why}");
+        assert!(
+            events
+                .try_iter()
+                .any(|e| matches!(e, ParameterEvent::Rejected(_)))
+        );
+        assert!(
+            gate.own_set(|| gate.validate("voltage_limit_v", &value))
+                .is_ok()
+        );
+    }
 
     fn gate() -> (Arc<ParameterGate>, mpsc::Receiver<ParameterEvent>) {
         let mut set = ParameterSet::new();

@@ -294,7 +294,7 @@ impl LoopChannel {
 /// summary (`inputs: name=count …`): plant_sim has no status topic.
 #[derive(Debug, Default)]
 struct RefusedInputs {
-    /// Voltage commands with a non-finite voltage: refused, the previous command stays.
+    /// Voltage commands with a non-finite voltage (the loop applies zero for them).
     non_finite_commands: u64,
     /// Voltage commands stamped earlier than the one before (counted only: the plant applies
     /// the newest to arrive).
@@ -394,26 +394,19 @@ fn io_loop(
             return refused;
         }
         let now = Instant::now();
-        let mut newest_command = None;
-        for command in shell.take_commands(Some(&waiter)) {
+        let taken = shell.take_commands(Some(&waiter));
+        for command in &taken {
+            // Counted here; the loop applies zero for it (the simulator refuses it) until the
+            // next command, and logs that (FromLoop::NonFiniteInput).
             if !command.voltage.is_finite() {
                 refused.non_finite_commands += 1;
-                shell.log(
-                    LogLevel::Warn,
-                    &format!(
-                        "non-finite input (voltage command {}) refused before the plant ({} so far), the previous command stays",
-                        command.voltage, refused.non_finite_commands
-                    ),
-                );
-                continue;
             }
             if newest_command_stamp.is_some_and(|newest| command.header.stamp < newest) {
                 refused.commands_stamped_backwards += 1;
             }
             newest_command_stamp = Some(command.header.stamp);
-            newest_command = Some(command);
         }
-        if let Some(command) = newest_command {
+        if let Some(command) = taken.last() {
             commands.put(
                 CommandIn {
                     voltage_v: command.voltage,
