@@ -426,3 +426,21 @@ fn presets_set_the_same_keys() {
     }
     assert!(keys(paper, "controller").contains(&"pd.position_loop.kp_rad_per_m".to_string()));
 }
+
+#[test]
+fn a_run_over_dds_longer_than_its_kept_trajectory_allows_is_refused_before_any_node_starts() {
+    let error = one_line_error(&[
+        "run",
+        "--controller",
+        "lqr",
+        "--no-record",
+        "-p",
+        "balancebot.duration_s:=1e5",
+    ]);
+    assert!(
+        error.contains("balancebot.duration_s")
+            && error.contains("2000000 control periods")
+            && error.contains("balancebot sim"),
+        "{error}"
+    );
+}
