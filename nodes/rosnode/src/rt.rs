@@ -533,15 +533,10 @@ impl Periodic {
     }
 }
 
-/// Voluntary context switches of the calling thread so far (`getrusage(RUSAGE_THREAD)`): a
-/// call during which this grows gave the processor away, i.e. waited (a lock, a condition
-/// variable, a full pipe), whereas a thread that was only preempted or whose whole machine was
-/// stopped does not count one.
-pub fn voluntary_switches() -> u64 {
-    context_switches().voluntary
-}
-
-/// The calling thread's context switches so far (`getrusage(RUSAGE_THREAD)`, one system call).
+/// The calling thread's context switches so far (`getrusage(RUSAGE_THREAD)`, one system call):
+/// a call during which `voluntary` grows gave the processor away, i.e. waited (a lock, a
+/// condition variable, a full pipe); one during which only `involuntary` grows was preempted;
+/// a thread whose whole machine was stopped counts neither.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ContextSwitches {
     /// It gave the processor away: waited (a lock, a condition variable, a full pipe).
