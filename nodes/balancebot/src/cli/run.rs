@@ -56,25 +56,6 @@ pub struct Args {
     controller_node: Option<PathBuf>,
 }
 
-/// A run over DDS keeps the plant's whole trajectory: plant_sim writes it when it stops, and
-/// this command reads it back for its report. So its length is bounded as a comparison's is
-/// ([`crate::compare::MAX_PERIODS_PER_RUN`]); `balancebot sim` streams longer runs.
-fn refuse_unbounded_runs(setup: &setup::Setup) -> Result<(), Error> {
-    let period_s = setup.controller.control_period_s;
-    let periods = (setup.run.duration_s / period_s).round();
-    let max = crate::compare::MAX_PERIODS_PER_RUN;
-    if periods > max {
-        return Err(format!(
-            "parameter 'balancebot.duration_s': `balancebot run` keeps the plant's trajectory for its report, at most {} control periods ({} s at this control period; got {} s = {} periods); `balancebot sim` streams longer runs",
-            params::number(max),
-            params::number(max * period_s),
-            params::number(setup.run.duration_s),
-            params::number(periods)
-        ));
-    }
-    Ok(())
-}
-
 pub fn run(args: Args) -> Result<(), Error> {
     crate::interrupt::install().map_err(|e| format!("signal handlers: {e}"))?;
     let plant = match args.hw {
@@ -90,7 +71,13 @@ pub fn run(args: Args) -> Result<(), Error> {
     });
     let setup = setup::load(&args.config.choices()).map_err(|e| e.to_string())?;
     let strategy = strategy(&args.controller)?;
-    refuse_unbounded_runs(&setup)?;
+    // A run over DDS keeps the plant's whole trajectory: plant_sim writes it when it stops,
+    // and this command reads it back for its report.
+    crate::compare::check_kept_length(
+        &setup,
+        "`balancebot run` keeps the plant's trajectory for its report",
+        "",
+    )?;
     let run_id = launch::run_id(&setup, strategy);
     // the bag folder holds only what rosbag2 writes; the run's other files go beside it
     let bag = match (&args.bag, &args.run_dir) {

@@ -133,6 +133,24 @@ fn metrics_of(run: &Run) -> &RunMetrics {
 /// `balancebot sim` streams longer runs in flat memory.
 pub const MAX_PERIODS_PER_RUN: f64 = 2e6;
 
+/// Refuses a run longer than [`MAX_PERIODS_PER_RUN`] in one line naming
+/// `balancebot.duration_s`, for a command that keeps whole trajectories: `why` says what it
+/// keeps them for, `per` what the limit applies to (e.g. " per controller", or "").
+pub fn check_kept_length(setup: &Setup, why: &str, per: &str) -> Result<(), String> {
+    let period_s = setup.controller.control_period_s;
+    let periods = (setup.run.duration_s / period_s).round();
+    if periods > MAX_PERIODS_PER_RUN {
+        return Err(format!(
+            "parameter 'balancebot.duration_s': {why}, at most {} control periods{per} ({} s at this control period; got {} s = {} periods); `balancebot sim` streams longer runs",
+            params::number(MAX_PERIODS_PER_RUN),
+            params::number(MAX_PERIODS_PER_RUN * period_s),
+            params::number(setup.run.duration_s),
+            params::number(periods)
+        ));
+    }
+    Ok(())
+}
+
 /// Runs `strategies` in order; returns the runs and their wall times.
 pub fn run_controllers(
     setup: &Setup,
@@ -141,17 +159,11 @@ pub fn run_controllers(
     out_dir: &Path,
     progress: bool,
 ) -> Result<(Vec<Run>, Vec<Duration>), String> {
-    let period_s = setup.controller.control_period_s;
-    let periods = (setup.run.duration_s / period_s).round();
-    if periods > MAX_PERIODS_PER_RUN {
-        return Err(format!(
-            "parameter 'balancebot.duration_s': a comparison keeps every trajectory for its plots, at most {} control periods per controller ({} s at this control period; got {} s = {} periods); `balancebot sim` streams longer runs",
-            params::number(MAX_PERIODS_PER_RUN),
-            params::number(MAX_PERIODS_PER_RUN * period_s),
-            params::number(setup.run.duration_s),
-            params::number(periods)
-        ));
-    }
+    check_kept_length(
+        setup,
+        "a comparison keeps every trajectory for its plots",
+        " per controller",
+    )?;
     let bar = progress_bar(progress, strategies.len());
     let mut runs = Vec::new();
     let mut wall_times = Vec::new();
