@@ -5,6 +5,14 @@
 //! no MULTICAST flag, so same-host discovery rides on those unicast announcements. LOCALHOST
 //! restricts the participant to 127.0.0.1 (`with_only_networks`): it joins and sends multicast
 //! only there and advertises only loopback locators, so nothing leaves the host.
+//!
+//! `ROS_STATIC_PEERS` (RustDDS 0.15 has no initial-peers list): under SUBNET each node relays
+//! its own participant's multicast to the peers by unicast (`crate::static_peers`), so two hosts
+//! whose network does not carry multicast still meet. As Jazzy, OFF discovers nothing, static
+//! peers included (a warning says they are unused). LOCALHOST with static peers is refused:
+//! Jazzy's Fast DDS then announces on every interface, unicast only, which RustDDS cannot do
+//! (LOCALHOST advertises 127.0.0.1 only, which no peer can reach). `BALANCEBOT_STATIC_PEERS_RELAY=off`
+//! turns the relay off (tests show the difference; a warning says it is off).
 
 use ros2_client::Context;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -27,8 +35,10 @@ pub enum DiscoveryRange {
 pub struct DdsConfig {
     pub domain_id: u16,
     pub range: DiscoveryRange,
-    /// `ROS_STATIC_PEERS`, kept for the warning: RustDDS 0.15 has no initial-peers list.
+    /// `ROS_STATIC_PEERS`: addresses or host names (resolved when the node starts).
     pub static_peers: Vec<String>,
+    /// Whether static peers get the relay (`BALANCEBOT_STATIC_PEERS_RELAY=off`: not).
+    pub static_peers_relay: bool,
 }
 
 /// An environment variable with a value ROS 2 would reject.
@@ -119,10 +129,21 @@ impl DdsConfig {
                 "ROS_STATIC_PEERS: {bad:?} is neither an IP address nor a host name (entries are separated by ';')"
             )));
         }
+        if range == DiscoveryRange::Localhost && !static_peers.is_empty() {
+            return Err(EnvError(format!(
+                "ROS_STATIC_PEERS={}: not supported with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (or ROS_LOCALHOST_ONLY=1): a LOCALHOST node advertises only 127.0.0.1, which a peer cannot reach; use SUBNET",
+                static_peers.join(";")
+            )));
+        }
+        let static_peers_relay = !matches!(
+            set("BALANCEBOT_STATIC_PEERS_RELAY").as_deref(),
+            Some("off") | Some("0")
+        );
         Ok(DdsConfig {
             domain_id,
             range,
             static_peers,
+            static_peers_relay,
         })
     }
 
@@ -132,19 +153,33 @@ impl DdsConfig {
             domain_id,
             range: DiscoveryRange::Localhost,
             static_peers: Vec::new(),
+            static_peers_relay: true,
         }
     }
 
     /// Lines worth a warning: settings this implementation cannot honour.
     pub fn warnings(&self) -> Vec<String> {
-        if self.static_peers.is_empty() {
-            Vec::new()
-        } else {
-            vec![format!(
-                "ROS_STATIC_PEERS ({}) ignored: RustDDS has no static peer list",
-                self.static_peers.join(";")
-            )]
+        let peers = self.static_peers.join(";");
+        match self.range {
+            _ if self.static_peers.is_empty() => Vec::new(),
+            DiscoveryRange::Off => vec![format!(
+                "ROS_STATIC_PEERS ({peers}) unused: ROS_AUTOMATIC_DISCOVERY_RANGE=OFF discovers no one (as in Jazzy)"
+            )],
+            _ if !self.static_peers_relay => vec![format!(
+                "ROS_STATIC_PEERS ({peers}) ignored: BALANCEBOT_STATIC_PEERS_RELAY=off"
+            )],
+            _ => Vec::new(),
         }
+    }
+
+    /// The IPv4 addresses the relay sends to (host names resolved now, once): empty unless
+    /// SUBNET with static peers and the relay on. An entry that does not resolve is an error
+    /// naming it.
+    pub fn static_peer_addresses(&self) -> Result<Vec<Ipv4Addr>, EnvError> {
+        if self.range != DiscoveryRange::Subnet || !self.static_peers_relay {
+            return Ok(Vec::new());
+        }
+        crate::static_peers::resolve_peers(&self.static_peers, crate::static_peers::system_lookup)
     }
 
     /// A new DDS participant (one per node: endpoints of one participant only find each other
@@ -188,13 +223,13 @@ mod tests {
     fn variables_are_honoured() {
         let c = config(&[
             ("ROS_DOMAIN_ID", "42"),
-            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"),
             ("ROS_STATIC_PEERS", "10.0.0.2; host.local"),
         ])
         .unwrap();
-        assert_eq!((c.domain_id, c.range), (42, DiscoveryRange::Localhost));
+        assert_eq!((c.domain_id, c.range), (42, DiscoveryRange::Subnet));
         assert_eq!(c.static_peers, ["10.0.0.2", "host.local"]);
-        assert_eq!(c.warnings().len(), 1);
+        assert!(c.static_peers_relay && c.warnings().is_empty());
         assert_eq!(
             config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])
                 .unwrap()
@@ -229,5 +264,52 @@ mod tests {
         }
         let good = config(&[("ROS_STATIC_PEERS", "192.0.2.1;fe80::1;robot-1.local")]).unwrap();
         assert_eq!(good.static_peers.len(), 3);
+    }
+
+    #[test]
+    fn static_peers_per_range() {
+        // unset: nothing changes (no relay, no warning, nothing to resolve)
+        for range in ["SUBNET", "LOCALHOST", "OFF"] {
+            let c = config(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", range)]).unwrap();
+            assert!(
+                c.static_peers.is_empty() && c.warnings().is_empty(),
+                "{range}"
+            );
+            assert!(c.static_peer_addresses().unwrap().is_empty(), "{range}");
+        }
+        let peers = ("ROS_STATIC_PEERS", "192.0.2.2;192.0.2.3");
+        let subnet = config(&[peers]).unwrap();
+        assert_eq!(
+            subnet.static_peer_addresses().unwrap(),
+            [Ipv4Addr::new(192, 0, 2, 2), Ipv4Addr::new(192, 0, 2, 3)]
+        );
+        // OFF: unused, as in Jazzy, and said so
+        let off = config(&[peers, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")]).unwrap();
+        assert!(off.static_peer_addresses().unwrap().is_empty());
+        assert!(off.warnings()[0].contains("unused"), "{:?}", off.warnings());
+        // LOCALHOST: refused in one line naming both variables
+        for localhost in [
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            ("ROS_LOCALHOST_ONLY", "1"),
+        ] {
+            let error = config(&[peers, localhost]).unwrap_err().to_string();
+            assert!(
+                error.starts_with("ROS_STATIC_PEERS=192.0.2.2;192.0.2.3: not supported with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+                    && !error.contains('\n'),
+                "{error}"
+            );
+        }
+        // the switch that turns the relay off, for tests that must see the difference
+        let no_relay = config(&[peers, ("BALANCEBOT_STATIC_PEERS_RELAY", "off")]).unwrap();
+        assert!(no_relay.static_peer_addresses().unwrap().is_empty());
+        assert!(no_relay.warnings()[0].contains("ignored"));
+        // an IPv6 literal passes the syntax check but has no IPv4 address to relay to
+        let v6 = config(&[("ROS_STATIC_PEERS", "fe80::1")]).unwrap();
+        assert!(
+            v6.static_peer_addresses()
+                .unwrap_err()
+                .to_string()
+                .contains("IPv4")
+        );
     }
 }

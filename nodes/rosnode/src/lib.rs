@@ -16,6 +16,7 @@ mod node;
 pub mod qos;
 pub mod rt;
 pub mod signals;
+pub mod static_peers;
 pub mod throttle;
 pub mod topics;
 mod wait;

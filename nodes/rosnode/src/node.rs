@@ -6,6 +6,7 @@ use crate::console;
 use crate::discovery::{DdsConfig, EnvError};
 use crate::names::{self, NameError};
 use crate::rt::{PublishStats, context_switches, monotonic_ns};
+use crate::static_peers::StaticPeerRelay;
 use crate::throttle::LogThrottle;
 use balancebot_msgs::{RosMessage, RosService};
 use params::{ConfigError, ParameterSet, Validate};
@@ -154,6 +155,8 @@ pub fn load_parameters(
 
 /// A running ROS 2 node of balancebot.
 pub struct RosNode {
+    /// `ROS_STATIC_PEERS`' relay, if any: first, so that it stops before the participant goes.
+    _static_peers: Option<StaticPeerRelay>,
     node: Node,
     context: Context,
     name: String,
@@ -190,6 +193,8 @@ impl RosNode {
         names::expand("~", &namespace, &name)?;
         let parameters = load_parameters(setup.parameters, ros_args, &name)?;
         let min_stderr_level = parse_log_level(&ros_args.log_levels, &name)?;
+        // host names are looked up once, before any DDS socket exists
+        let static_peers = setup.dds.static_peer_addresses()?;
         let context = setup
             .dds
             .create_context()
@@ -200,7 +205,21 @@ impl RosNode {
         let node = context
             .new_node(node_name, options)
             .map_err(dds("creating the node"))?;
+        let static_peers = match static_peers.is_empty() {
+            true => None,
+            false => Some(
+                StaticPeerRelay::start(
+                    context.domain_participant(),
+                    static_peers,
+                    &node.fully_qualified_name(),
+                )
+                .map_err(|e| {
+                    NodeError::Dds(format!("ROS_STATIC_PEERS: starting the relay: {e}"))
+                })?,
+            ),
+        };
         let node = RosNode {
+            _static_peers: static_peers,
             node,
             context,
             name,
