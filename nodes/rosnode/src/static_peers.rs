@@ -15,8 +15,8 @@
 //!   [`PEER_PARTICIPANT_IDS`] participant ids: the remote participants learn ours (and our
 //!   unicast locators) from the SPDP, and get our SEDP and built-in heartbeats at once;
 //! - user traffic to the unicast locators of the remote readers (at a static peer's address)
-//!   that advertise a multicast locator, read from the participant's discovery database once a
-//!   second: what multicast would have delivered to them.
+//!   that advertise a multicast locator, read from the participant's discovery database every
+//!   [`REFRESH`]: what multicast would have delivered to them.
 //!
 //! Everything else RustDDS sends to a remote participant (ACKNACKs, repairs, a reader's
 //! targeted traffic) is unicast already. The remote node's relay does the same towards us.
@@ -80,8 +80,9 @@ pub const POLL_MS: i32 = 100;
 /// Most datagrams taken from one socket per round (then the stop flag and the destinations).
 pub const BURST: usize = 256;
 
-/// How often the remote readers are read from the discovery database.
-pub const REFRESH: Duration = Duration::from_secs(1);
+/// How often the remote readers are read from the discovery database (a clone of its reader
+/// list: cheap at this rate; it bounds how long a newly discovered reader waits for samples).
+pub const REFRESH: Duration = Duration::from_millis(250);
 
 /// A failure of one kind is logged at most this often.
 pub const LOG_PERIOD: Duration = Duration::from_secs(10);
@@ -257,21 +258,20 @@ struct Relay {
     throttle: LogThrottle,
 }
 
-impl StaticPeerRelay {
-    /// Binds the sockets (an error if the ports cannot be shared) and starts the thread.
+/// The relay's sockets, bound before the participant exists so that they hold the loopback
+/// copies of its very first announcements (RustDDS announces while it is built, then every
+/// 10 s: a relay bound later would let the peers wait up to 10 s for it).
+pub struct RelaySockets {
+    domain: u16,
+    meta: UdpSocket,
+    user: UdpSocket,
+    out: UdpSocket,
+}
+
+impl RelaySockets {
+    /// Binds the sockets of `domain` (an error if the ports cannot be shared with RustDDS's).
     /// `node` names the node in its log lines.
-    pub fn start(
-        participant: DomainParticipant,
-        peers: Vec<Ipv4Addr>,
-        node: &str,
-    ) -> io::Result<StaticPeerRelay> {
-        let domain = participant.domain_id();
-        let own: [u8; 12] = participant
-            .guid()
-            .prefix
-            .as_ref()
-            .try_into()
-            .map_err(|_| io::Error::other("participant GUID prefix is not 12 bytes"))?;
+    pub fn bind(domain: u16, node: &str) -> io::Result<RelaySockets> {
         let interfaces = multicast_interfaces();
         let (meta, joined_meta) = capture_socket(spdp_multicast_port(domain), &interfaces)?;
         let (user, joined_user) = capture_socket(user_multicast_port(domain), &interfaces)?;
@@ -282,16 +282,39 @@ impl StaticPeerRelay {
         }
         let out = UdpSocket::bind(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0))?;
         out.set_nonblocking(true)?;
+        Ok(RelaySockets {
+            domain,
+            meta,
+            user,
+            out,
+        })
+    }
+}
+
+impl StaticPeerRelay {
+    /// Starts relaying what `participant` (of the sockets' domain) multicasts to `peers`.
+    pub fn start(
+        sockets: RelaySockets,
+        participant: DomainParticipant,
+        peers: Vec<Ipv4Addr>,
+        node: &str,
+    ) -> io::Result<StaticPeerRelay> {
+        let own: [u8; 12] = participant
+            .guid()
+            .prefix
+            .as_ref()
+            .try_into()
+            .map_err(|_| io::Error::other("participant GUID prefix is not 12 bytes"))?;
         let stop = Arc::new(AtomicBool::new(false));
         let mut relay = Relay {
-            meta_to: metatraffic_destinations(&peers, domain),
+            meta_to: metatraffic_destinations(&peers, sockets.domain),
             user_to: Vec::new(),
             participant,
             own,
             peers,
-            meta,
-            user,
-            out,
+            meta: sockets.meta,
+            user: sockets.user,
+            out: sockets.out,
             node: node.to_string(),
             throttle: LogThrottle::new(LOG_PERIOD),
         };
