@@ -12,9 +12,12 @@ cannot drift from what is tested.
   integrated (each trajectory row's state is in the bag), the bag reads back whole (MCAP CRCs,
   `balancebot bag info` counts = the messages read), `balancebot analyze` works on it, the
   viewer saw /state.
-- Static peers (ROS_STATIC_PEERS on both hosts, multicast dropped by nftables, no viewer): the
-  robot balances on its own, the workstation's recorder gets nothing (RustDDS 0.15.1 has no
-  initial-peers list): a known failure (xfail) until it does.
+- Static peers (ROS_STATIC_PEERS on both hosts, multicast from the other host dropped by
+  nftables, no viewer): the nodes discover each other over unicast (each relays its own
+  multicast to the peer, nodes/rosnode/src/static_peers.rs), the workstation's bag holds every
+  state, and the nft counters show multicast was there and dropped. A static peer that is down
+  or unreachable costs the robot nothing (it balances, stops cleanly, logs a line or two).
+  BALANCEBOT_STATIC_PEERS_RELAY=off in the environment turns the relay off: the test then fails.
 - Faults: 10 % loss, a bandwidth cap below the telemetry rate, a 2 s partition (nftables
   drop-all), 2 s of link down on the robot's side; with the controller on the robot all in one
   run after 5 s clean, with the controller on the workstation one run per fault (not link
@@ -328,6 +331,7 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
         assert viewer.wait_line("viewer-ready", DISCOVERY_TIMEOUT_S), "viewer not ready"
     procs["plant_sim"] = hosts.start("robot", plant_line, robot_env)
     started = time.time()
+    run.plant_started_wall = started
     seen = viewer.wait_line("viewer-first-state", DISCOVERY_TIMEOUT_S) if viewer else None
     run.viewer_discovery_s = None if seen is None else seen - started
     time.sleep(1.5 if seen else 5.0)  # the recorder is on the viewer's host: give it as long again
@@ -550,19 +554,60 @@ def test_subnet_discovery_over_the_link_records_every_state(hosts, request):
     assert (theta["lower_limit"], theta["upper_limit"]) == (min(tilts), max(tilts)), theta
 
 
+def nft_dropped(hosts: TwoHosts, host: str, table: str) -> int:
+    """Packets counted by the rules of nftables `table` in `host`'s namespace."""
+    ns = hosts.vars["ROBOT" if host == "robot" else "WS"]
+    out = subprocess.run(["ip", "netns", "exec", ns, "nft", "-j", "list", "table", "inet", table],
+                         capture_output=True, text=True, check=True).stdout
+    return sum(e["counter"]["packets"] for item in json.loads(out)["nftables"] if "rule" in item
+               for e in item["rule"]["expr"] if "counter" in e)
+
+
 def test_static_peers_over_a_link_without_multicast(hosts, request):
     run, retried = until_conclusive(hosts, lambda: run_two_hosts(hosts, static_peers=True, clean_s=4.0))
-    figures = {**summary(run), "inconclusive_attempts": retried}
+    first_log = min((log for _s, log, _x, _t in run.bag_states), default=None)
+    figures = {**summary(run), "inconclusive_attempts": retried,
+               # multicast of the other host that reached this one and was dropped (its input hook)
+               "multicast_dropped_packets": {h: nft_dropped(hosts, h, "bbnomcast") for h in ("robot", "ws")},
+               "recorder_first_state_after_plant_start_s":
+                   None if first_log is None else round(first_log - run.plant_started_wall, 3)}
     report(request, figures)
     assert_clean_exit(run)
     assert figures["max_abs_tilt_rad"] < UPRIGHT_RAD  # plant and controller meet on 127.0.0.1
     assert_bag_whole(run)
-    robot_err = run.procs["plant_sim"].stderr()
-    if run.bag_info.get("/state", 0) == 0 and "ROS_STATIC_PEERS (192.0.2.2) ignored" in robot_err:
-        pytest.xfail("ROS_STATIC_PEERS is ignored (RustDDS 0.15.1 has no initial-peers list): the "
-                     "workstation's recorder never met the robot without multicast")
+    assert len(run.rows) > 2500, f"only {len(run.rows)} rows in 4 s"
+    for host, dropped in figures["multicast_dropped_packets"].items():
+        assert dropped > 0, f"{host}: no multicast from the other host was dropped: the test did not block it"
     missing = run.row_in_bag.count(False)
-    assert missing == 0, f"static peers: {missing} of {len(run.rows)} states missing from the bag"
+    assert missing == 0, (f"static peers: {missing} of {len(run.rows)} states missing from the bag "
+                          f"(bag: {run.bag_info}); with the relay off (BALANCEBOT_STATIC_PEERS_RELAY=off) "
+                          f"the hosts never meet")
+    assert run.bag_info["/state"] >= len(run.rows)
+    # the controller met the workstation too (its own relay: it started 5 s after plant_sim)
+    assert run.bag_info["/voltage_command"] > 0, run.bag_info
+    robot_err = run.procs["plant_sim"].stderr()
+    assert "ROS_STATIC_PEERS" not in robot_err, robot_err[-2000:]  # no warning from the relay
+
+
+def test_a_static_peer_that_is_down_costs_the_robot_nothing(hosts):
+    """The robot's nodes with static peers that never answer: 192.0.2.99 on the link (no such
+    host: ARP fails, sends vanish) and 198.51.100.7 (no route: every send fails at once). The
+    loop connects, balances, stops within the grace period and logs at most a few lines about
+    the peers (warnings are throttled)."""
+    env = {**exports(hosts.blocks["env-subnet"]), "ROS_STATIC_PEERS": "192.0.2.99;198.51.100.7"}
+    lines = block_lines(hosts.blocks["robot"])
+    plant = hosts.start("robot", next(line for line in lines if line.startswith("plant_sim ")), env)
+    controller = hosts.start("robot", next(line for line in lines if line.startswith("controller ")), env)
+    assert plant.wait_line("balancebot-ready plant_sim", DISCOVERY_TIMEOUT_S), plant.stderr()
+    time.sleep(12.0)  # longer than one LOG_PERIOD (10 s) of the relay's throttle
+    exits = {p.name: p.stop() for p in (controller, plant)}
+    assert exits == {"controller": (0, False), "plant_sim": (0, False)}, (exits, plant.stderr(), controller.stderr())
+    rows = read_rows(hosts.dir / "plant.csv")
+    assert len(rows) > 8000, f"only {len(rows)} rows in 12 s"
+    assert max(abs(r[3]) for r in rows) < UPRIGHT_RAD
+    for proc in (plant, controller):
+        peer_lines = [line for line in proc.stderr().splitlines() if "ROS_STATIC_PEERS" in line]
+        assert 1 <= len(peer_lines) <= 3, f"{proc.name}: {peer_lines}"
 
 
 LOSS_10 = ("loss 10 %", "loss-on", "loss-off", 4.0, 2.0, {"LOSS": "10"})
