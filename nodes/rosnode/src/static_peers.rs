@@ -23,8 +23,9 @@
 //! Where multicast does reach the peer, its readers get two copies; RTPS drops the duplicate by
 //! sequence number.
 //!
-//! The relay runs on its own thread (never a control loop's), at the node's normal priority,
-//! waits at most [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per
+//! The relay runs on its own thread (never a control loop's) under the normal scheduler
+//! (`SCHED_OTHER`, also in a node that made its threads `SCHED_FIFO` before the participant:
+//! telemetry to the peers waits for the loops, never the other way round), waits at most [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per
 //! round, never blocks on a send (a full send buffer drops the datagram, which reliable topics
 //! repair), logs send failures at most once per [`LOG_PERIOD`] per kind, and stops when the node
 //! is dropped.
@@ -332,6 +333,16 @@ impl StaticPeerRelay {
 impl Relay {
     fn run(&mut self, stop: &AtomicBool) {
         use std::os::fd::AsRawFd;
+        // This thread inherited the creating thread's policy (a node's run.realtime_priority
+        // acts before its participant exists): back to SCHED_OTHER, which is always allowed.
+        let normal = libc::sched_param { sched_priority: 0 };
+        // SAFETY: a valid sched_param for the calling thread (pid 0).
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) } != 0 {
+            let e = io::Error::last_os_error();
+            self.warn(&format!(
+                "ROS_STATIC_PEERS: the relay keeps its inherited scheduling: {e}"
+            ));
+        }
         let mut buf = vec![0u8; 65536];
         let mut refreshed: Option<Instant> = None;
         while !stop.load(Ordering::Relaxed) {
