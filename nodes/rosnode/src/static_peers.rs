@@ -25,10 +25,10 @@
 //!
 //! The relay runs on its own thread (never a control loop's) under the normal scheduler
 //! (`SCHED_OTHER`, also in a node that made its threads `SCHED_FIFO` before the participant:
-//! telemetry to the peers waits for the loops, never the other way round), waits at most [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per
-//! round, never blocks on a send (a full send buffer drops the datagram, which reliable topics
-//! repair), logs send failures at most once per [`LOG_PERIOD`] per kind, and stops when the node
-//! is dropped.
+//! telemetry to the peers waits for the loops, never the other way round), waits at most
+//! [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per round, never
+//! blocks on a send (a full send buffer drops the datagram, which reliable topics repair), logs
+//! send failures at most once per [`LOG_PERIOD`] per kind, and stops when the node is dropped.
 
 use crate::console;
 use crate::discovery::EnvError;
