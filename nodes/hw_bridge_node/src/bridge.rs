@@ -7,15 +7,17 @@
 //! busy polling: at 1 kHz the loop wakes about three times per period); then it reads what
 //! the port has, decodes it, feeds the estimator and the supervisor; drains
 //! `voltage_command` (each new command goes to the MCU at once, followed by a CommandOrigin
-//! frame naming the IMU sample its state came from), `disturbance` and the arm/disarm
-//! services; once per control period tick the supervisor (every timeout is checked there),
-//! refresh the motor command if none went out, and send the host heartbeat and the status on
-//! their own periods. Publishing never waits for a reader (`rosnode::qos`); every publish is
-//! timed, and the node prints its `balancebot-timing` line when it stops (ticks, ticks later
-//! than one period, tick lateness, each publisher's calls, drops and longest call).
+//! frame naming the IMU sample its state came from, in one write) and `disturbance`; once per
+//! control period tick the supervisor (every timeout is checked there), refresh the motor
+//! command if none went out, the arm/disarm services on the first tick every 10 ms, and the
+//! host heartbeat and the status on their own periods. Publishing never waits for a reader
+//! (`rosnode::qos`); every publish is timed, and the node prints its `balancebot-timing` line
+//! when it stops (ticks, ticks later than one period, tick lateness, each publisher's calls,
+//! drops and longest call).
 //!
-//! `state`, `imu` and `joint_states` are published for the IMU samples that fall on the
-//! control period's grid (device time), stamped with the wall-clock time of their arrival.
+//! `state` is published for the IMU samples that fall on the control period's grid (device
+//! time), stamped with the wall-clock time of their arrival; `imu` and `joint_states` with the
+//! states that fall on their own grids (`telemetry.*_rate_hz`), with the same stamp.
 //! Safety time is this process's monotonic clock.
 
 use crate::config::{BridgeConfig, LONG_ABOUT, NODE_NAME};
@@ -65,6 +67,9 @@ const ORIGIN_MEMORY: usize = 512;
 
 /// Faults trigger an immediate status message, but not more often than this.
 const MIN_STATUS_GAP: Duration = Duration::from_millis(10);
+
+/// How often the arm and disarm services are looked at (at most: on the first tick after).
+const SERVICE_PERIOD: Duration = Duration::from_millis(10);
 
 /// How often `arm_on_start` retries while the robot is not yet upright or calibrated.
 const AUTO_ARM_RETRY: Duration = Duration::from_millis(500);
@@ -133,6 +138,9 @@ struct Bridge {
     origins: VecDeque<(Time, u32)>,
     imu_clock: TimestampUnwrapper,
     publish_grid: PublishGrid,
+    /// Which published states also go out as `imu` and as `joint_states`.
+    imu_grid: PublishGrid,
+    joints_grid: PublishGrid,
     /// Pending status fault bits and the newest fault's text.
     fault_bits: u32,
     last_fault: String,
@@ -179,6 +187,7 @@ impl Bridge {
         };
         let now = Instant::now();
         let period_s = config.run.control_period_s;
+        let telemetry = config.telemetry;
         Ok(Bridge {
             node,
             io,
@@ -197,6 +206,11 @@ impl Bridge {
             origins: VecDeque::with_capacity(ORIGIN_MEMORY),
             imu_clock: TimestampUnwrapper::default(),
             publish_grid: PublishGrid::new(period_s),
+            imu_grid: PublishGrid::with_slack(1.0 / telemetry.imu_rate_hz, 0.25 * period_s),
+            joints_grid: PublishGrid::with_slack(
+                1.0 / telemetry.joint_states_rate_hz,
+                0.25 * period_s,
+            ),
             fault_bits: 0,
             last_fault: String::new(),
             last_status: None,
@@ -236,6 +250,7 @@ impl Bridge {
         let status_period = Duration::from_secs_f64(self.config.status_period_s);
         let mut next_tick = Instant::now();
         let mut next_heartbeat = Instant::now();
+        let mut next_service = Instant::now();
         self.log(
             LogLevel::Info,
             &format!(
@@ -278,9 +293,13 @@ impl Bridge {
             let now = Instant::now();
             if now >= next_tick {
                 self.ticks.tick(now.saturating_duration_since(next_tick));
-                // Services once per tick: each look is a read system call on RustDDS's
-                // notifications, and an arm request can wait a period.
-                self.serve_arming();
+                // Services at most every SERVICE_PERIOD: each look is a read system call on
+                // each server's RustDDS notifications (two thousand a second if every 1 kHz
+                // tick looked), and an arm request can wait 10 ms.
+                if now >= next_service {
+                    self.serve_arming();
+                    next_service = now + SERVICE_PERIOD;
+                }
                 self.handle(SafetyInput::Tick);
                 next_tick = if now > next_tick + period {
                     now + period
@@ -525,6 +544,8 @@ impl Bridge {
                 self.estimator.reset();
                 self.imu_clock.reset();
                 self.publish_grid.reset();
+                self.imu_grid.reset();
+                self.joints_grid.reset();
                 self.imu_config_checked = false;
                 self.last_origin_sent = None;
                 self.origins.clear();
@@ -539,7 +560,7 @@ impl Bridge {
                 self.handle(SafetyInput::EstimatorReady(false));
                 self.handle(SafetyInput::LinkOpened);
                 // One delimiter flushes whatever partial frame the MCU's decoder holds.
-                self.send_raw(&[0]);
+                self.send_raw(&[0], 1);
             }
             Err(e) => {
                 self.log(LogLevel::Warn, &format!("reconnect attempt {attempt}: {e}"));
@@ -560,33 +581,42 @@ impl Bridge {
             return;
         }
         let bytes = self.encoder.encode(message);
-        self.send_raw(&bytes);
+        self.send_raw(&bytes, 1);
     }
 
-    fn send_raw(&mut self, bytes: &[u8]) {
+    /// Writes `bytes`, which hold `frames` frames (counted as not written if the write drops).
+    fn send_raw(&mut self, bytes: &[u8], frames: u64) {
         let Some(link) = &mut self.link else {
             return;
         };
         match link.write(bytes) {
             WriteOutcome::Sent => {}
-            WriteOutcome::Dropped => self.tx_dropped += 1,
+            WriteOutcome::Dropped => self.tx_dropped += frames,
             WriteOutcome::Failed(e) => self.link_lost(format!("write: {e}")),
         }
     }
 
-    /// Sends the supervisor's current command, and after it which IMU sample it answers.
+    /// Sends the supervisor's current command, and after it which IMU sample it answers, in one
+    /// write (one system call a command, not two).
     fn send_motor(&mut self, origin: Option<u32>) {
         let command = MotorCommand::from_volts(self.command.left_v, self.command.right_v);
-        self.send(&Message::MotorCommand(command));
         self.last_motor_sent = Some(Instant::now());
-        if let Some(sample_timestamp_us) = origin
-            && self.last_origin_sent != Some(sample_timestamp_us)
-        {
-            self.last_origin_sent = Some(sample_timestamp_us);
-            self.send(&Message::CommandOrigin {
-                sample_timestamp_us,
-            });
+        let new_origin = origin.filter(|ts| self.last_origin_sent != Some(*ts));
+        if new_origin.is_some() {
+            self.last_origin_sent = new_origin;
         }
+        if self.link.is_none() {
+            return;
+        }
+        let mut bytes = self.encoder.encode(&Message::MotorCommand(command));
+        let mut frames = 1;
+        if let Some(sample_timestamp_us) = new_origin {
+            bytes.extend(self.encoder.encode(&Message::CommandOrigin {
+                sample_timestamp_us,
+            }));
+            frames += 1;
+        }
+        self.send_raw(&bytes, frames);
     }
 
     fn poll_serial(&mut self) {
@@ -718,13 +748,15 @@ impl Bridge {
             return;
         };
         if self.publish_grid.due(device_s) {
-            self.publish(&state, sample);
+            self.publish(&state, sample, device_s);
         }
     }
 
     // -- DDS ------------------------------------------------------------------------------
 
-    fn publish(&mut self, state: &State, sample: &ImuSample) {
+    /// `state` every period; `imu` and `joint_states` with the states their rates pick (each
+    /// publish also costs a wake-up of RustDDS's event loop thread).
+    fn publish(&mut self, state: &State, sample: &ImuSample, device_s: f64) {
         let epoch_s = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_secs_f64())
@@ -745,6 +777,33 @@ impl Bridge {
             ),
         );
 
+        if self.imu_grid.due(device_s) {
+            self.publish_imu(stamp, state, sample);
+        }
+        if self.joints_grid.due(device_s) {
+            let r = self.config.estimation.odometry.encoder.wheel_radius_m;
+            let joints = topics::wheel_joint_states(stamp, state.position_m, state.velocity_m_s, r);
+            self.io.joint_states.publish_logged(&self.node, joints);
+        }
+
+        if let Some(ready) = self.ready_at
+            && self.config.run.trajectory_csv().is_some()
+        {
+            let voltage_v = (self.command.left_v + self.command.right_v) / 2.0;
+            self.trajectory.samples.push(Sample {
+                time_s: ready.elapsed().as_secs_f64(),
+                state: *state,
+                commanded_voltage_v: voltage_v,
+                applied_voltage_v: voltage_v,
+                disturbance: 0.0,
+                controller_saturated: false,
+                plant_saturated: voltage_v.abs() >= self.config.safety.voltage_limit_v,
+                rejected_non_finite_input: false,
+            });
+        }
+    }
+
+    fn publish_imu(&mut self, stamp: Time, state: &State, sample: &ImuSample) {
         let si = self
             .config
             .estimation
@@ -772,26 +831,6 @@ impl Bridge {
             linear_acceleration_covariance: COVARIANCE_NOT_PROVIDED,
         };
         self.io.imu.publish_logged(&self.node, imu);
-
-        let r = self.config.estimation.odometry.encoder.wheel_radius_m;
-        let joints = topics::wheel_joint_states(stamp, state.position_m, state.velocity_m_s, r);
-        self.io.joint_states.publish_logged(&self.node, joints);
-
-        if let Some(ready) = self.ready_at
-            && self.config.run.trajectory_csv().is_some()
-        {
-            let voltage_v = (self.command.left_v + self.command.right_v) / 2.0;
-            self.trajectory.samples.push(Sample {
-                time_s: ready.elapsed().as_secs_f64(),
-                state: *state,
-                commanded_voltage_v: voltage_v,
-                applied_voltage_v: voltage_v,
-                disturbance: 0.0,
-                controller_saturated: false,
-                plant_saturated: voltage_v.abs() >= self.config.safety.voltage_limit_v,
-                rejected_non_finite_input: false,
-            });
-        }
     }
 
     fn take_commands(&mut self) {
@@ -968,20 +1007,29 @@ impl TickTiming {
 #[derive(Clone, Debug, PartialEq)]
 pub struct PublishGrid {
     period_s: f64,
+    slack_s: f64,
     next_s: Option<f64>,
 }
 
 impl PublishGrid {
     pub fn new(period_s: f64) -> PublishGrid {
+        PublishGrid::with_slack(period_s, 0.25 * period_s)
+    }
+
+    /// A grid of `period_s` over samples that come every `slack_s / 0.25` s: a telemetry grid
+    /// over the published states, whose slack is the states' jitter, not its own period's
+    /// quarter (which would pick a sample a quarter of its period early).
+    pub fn with_slack(period_s: f64, slack_s: f64) -> PublishGrid {
         PublishGrid {
             period_s,
+            slack_s,
             next_s: None,
         }
     }
 
     /// True when the sample at device time `device_s` is to be published.
     pub fn due(&mut self, device_s: f64) -> bool {
-        let slack_s = 0.25 * self.period_s;
+        let slack_s = self.slack_s;
         if self.next_s.is_some_and(|next| device_s + slack_s < next) {
             return false;
         }
@@ -1030,6 +1078,37 @@ mod tests {
         let out = published(&mut grid, &times);
         assert_eq!(out.len(), 50);
         assert!(out.windows(2).all(|w| (w[1] - w[0] - 0.002).abs() < 1e-9));
+    }
+
+    /// Telemetry grids see only the published states' times.
+    fn telemetry(state_period_s: f64, rate_hz: f64, jitter_s: f64) -> Vec<f64> {
+        let mut states = PublishGrid::new(state_period_s);
+        let mut imu = PublishGrid::with_slack(1.0 / rate_hz, 0.25 * state_period_s);
+        (0..1000)
+            .map(|k| k as f64 * 0.001 + if k % 2 == 0 { jitter_s } else { -jitter_s })
+            .filter(|t| states.due(*t))
+            .filter(|t| imu.due(*t))
+            .collect()
+    }
+
+    #[test]
+    fn telemetry_rates_pick_states() {
+        // at or above the control rate: every state, jitter or not
+        assert_eq!(telemetry(0.001, 1000.0, 0.00002).len(), 1000);
+        assert_eq!(telemetry(0.001, 5000.0, 0.00002).len(), 1000);
+        assert_eq!(telemetry(0.002, 1000.0, 0.0).len(), 500);
+        // below it: the rate, evenly spaced, from the first state on
+        let out = telemetry(0.001, 100.0, 0.00002);
+        assert_eq!(out.len(), 100, "{out:?}");
+        assert_eq!(out[0], 0.00002);
+        assert!(
+            out.windows(2).all(|w| (w[1] - w[0] - 0.01).abs() < 1e-4),
+            "{out:?}"
+        );
+        // a rate that does not divide the control rate keeps its mean
+        let out = telemetry(0.001, 300.0, 0.00002);
+        assert_eq!(out.len(), 300, "{out:?}");
+        assert!(out.windows(2).all(|w| w[1] - w[0] < 0.0045), "{out:?}");
     }
 
     #[test]

@@ -19,7 +19,7 @@ pub const MAX_DURATION_S: f64 = 1.0e6;
 pub struct RunConfig {
     /// Must be `realtime`: hardware cannot be stepped in sim time.
     pub time_mode: TimeMode,
-    /// Period of `state`/`imu`/`joint_states` and of the motor-command refresh, s.
+    /// Period of `state` and of the motor-command refresh, s (the telemetry topics at most).
     pub control_period_s: f64,
     /// Wall time to run once connected, 0 = until stopped, s.
     pub duration_s: f64,
@@ -102,6 +102,51 @@ impl Validate for HilConfig {
     }
 }
 
+/// How often the telemetry topics go out: `imu` and `joint_states` are for tools (ros2 bag,
+/// rviz, `balancebot analyze`), not for the loop, which closes on `state` (every period).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TelemetryConfig {
+    /// `imu` rate, Hz; published with a state, so a rate at or above 1/run.control_period_s
+    /// publishes it with every state.
+    pub imu_rate_hz: f64,
+    /// `joint_states` rate, Hz (as `imu_rate_hz`).
+    pub joint_states_rate_hz: f64,
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        TelemetryConfig {
+            imu_rate_hz: DEFAULT_TELEMETRY_RATE_HZ,
+            joint_states_rate_hz: DEFAULT_TELEMETRY_RATE_HZ,
+        }
+    }
+}
+
+/// Default of both telemetry rates: at 1 kHz the two topics took over half of the bridge's CPU
+/// (RustDDS wakes its event loop thread for every sample, read or not; BENCHMARKS.md), and
+/// 100 Hz is what monitoring, bags and rviz need. `1000` (or more) restores one per state.
+pub const DEFAULT_TELEMETRY_RATE_HZ: f64 = 100.0;
+
+impl Validate for TelemetryConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        for (key, value) in [
+            ("imu_rate_hz", self.imu_rate_hz),
+            ("joint_states_rate_hz", self.joint_states_rate_hz),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::new(
+                    key,
+                    format!(
+                        "must be a rate > 0 Hz (at or above 1/run.control_period_s: with every state; got {value})"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Everything under node `hw_bridge`.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -123,6 +168,7 @@ pub struct BridgeConfig {
     pub estimation: EstimatorConfig,
     pub safety: SafetyConfig,
     pub hil: HilConfig,
+    pub telemetry: TelemetryConfig,
     pub run: RunConfig,
 }
 
@@ -138,6 +184,7 @@ impl Default for BridgeConfig {
             estimation: EstimatorConfig::default(),
             safety: SafetyConfig::default(),
             hil: HilConfig::default(),
+            telemetry: TelemetryConfig::default(),
             run: RunConfig::default(),
         }
     }
@@ -170,6 +217,9 @@ impl Validate for BridgeConfig {
             .map_err(|e| e.within("estimation"))?;
         self.safety.validate().map_err(|e| e.within("safety"))?;
         self.hil.validate().map_err(|e| e.within("hil"))?;
+        self.telemetry
+            .validate()
+            .map_err(|e| e.within("telemetry"))?;
         self.run.validate().map_err(|e| e.within("run"))
     }
 }
@@ -209,8 +259,8 @@ and encoders, and stands in for plant_sim: same topics, types and QoS.
 
 TOPICS (relative names, remappable with --ros-args -r from:=to)
   publishes  state            balancebot_msgs/msg/StateEstimate  reliable, keep-last 10 (the estimate)
-             imu              sensor_msgs/msg/Imu                best-effort, keep-last 5 (calibrated, frame imu_link)
-             joint_states     sensor_msgs/msg/JointState         best-effort, keep-last 5 (wheels relative to the ground)
+             imu              sensor_msgs/msg/Imu                best-effort, keep-last 5 (calibrated, frame imu_link; telemetry.imu_rate_hz)
+             joint_states     sensor_msgs/msg/JointState         best-effort, keep-last 5 (wheels relative to the ground; telemetry.joint_states_rate_hz)
              hw_bridge/status balancebot_msgs/msg/BridgeStatus   reliable, keep-last 10 (every status_period_s and on faults)
   subscribes voltage_command  balancebot_msgs/msg/VoltageCommand reliable, keep-last 10
              disturbance      balancebot_msgs/msg/AppliedDisturbance reliable, keep-last 10 (forwarded only with hil.forward_disturbance)
@@ -238,6 +288,8 @@ PARAMETERS (--ros-args --params-file FILE -p key:=value, node `hw_bridge`; confi
   status_period_s          hw_bridge/status period, s                      [0.05]
   heartbeat_period_s       HostHeartbeat period, s (≤ 0.1)                 [0.05]
   hil.forward_disturbance  send disturbance as the HIL-only frame          [false]
+  telemetry.imu_rate_hz    imu rate, Hz (> 0; ≥ 1/run.control_period_s: with every state) [100]
+  telemetry.joint_states_rate_hz  joint_states rate, Hz (as imu_rate_hz)   [100]
   run.time_mode            realtime only (lockstep is refused)             [realtime]
   run.control_period_s     state publication / command refresh period, s   [0.001]
   run.duration_s           run length after connecting, s (0 = forever)    [0]
@@ -310,6 +362,22 @@ mod tests {
             (
                 "{port: /dev/x, heartbeat_period_s: 1.0}",
                 "heartbeat_period_s",
+            ),
+            (
+                "{port: /dev/x, telemetry: {imu_rate_hz: 0}}",
+                "telemetry.imu_rate_hz",
+            ),
+            (
+                "{port: /dev/x, telemetry: {joint_states_rate_hz: -5.0}}",
+                "telemetry.joint_states_rate_hz",
+            ),
+            (
+                "{port: /dev/x, telemetry: {imu_rate_hz: .nan}}",
+                "telemetry.imu_rate_hz",
+            ),
+            (
+                "{port: /dev/x, telemetry: {imu_rate_hz: fast}}",
+                "telemetry.imu_rate_hz",
             ),
         ] {
             let error = read(yaml).unwrap_err().to_string();
