@@ -34,6 +34,18 @@
 //! longest publish that was not preempted stays below 1 ms on plant_sim, hw_bridge and the
 //! controller.
 //!
+//! A reader that is alive but slower than the writer (a workstation behind a link capped below
+//! the telemetry rate) is never dropped by its lease and fills any window: measured over a
+//! 1 Mbit/s cap with the workstation's recorder reliable, the robot's `state` window was full
+//! 65 s in, every later `state` went to nobody and the robot, its controller on board, fell.
+//! So the loop's writers (`state` of plant_sim and hw_bridge, the controller's
+//! `voltage_command`) replace themselves when their window is full
+//! (`rosnode::LoopPublisher::publish_renewing`): the slow reader loses its backlog and matches
+//! the new writer, the local readers miss a few periods (measured: no state dropped, the robot
+//! up through 80 s of the cap). `BALANCEBOT_RELIABLE_SEND_WINDOW` sets the window (samples);
+//! docs/deployment.md runs the robot with 10,000 (10 s at 1 kHz), which also bounds what a
+//! long partition leaves to repair.
+//!
 //! # Lockstep (sim time)
 //! One control period per command, so a run is as fast as the loop can go and two runs give
 //! identical data:

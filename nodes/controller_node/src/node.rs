@@ -425,7 +425,8 @@ impl Io {
             voltage: output.voltage_v,
             saturated: output.saturated,
         };
-        self.commands.publish_logged(&self.node, command.clone());
+        self.commands
+            .publish_renewing(&mut self.node, || command.clone());
         command
     }
 
@@ -462,8 +463,8 @@ impl Io {
                     match &answered {
                         Some(command) if command.header.stamp == stamp => {
                             // A re-sent state: the same answer, the controller untouched.
-                            let command = command.clone();
-                            self.commands.publish_logged(&self.node, command);
+                            self.commands
+                                .publish_renewing(&mut self.node, || command.clone());
                         }
                         Some(command) if command.header.stamp > stamp => {
                             self.control.reject(format!(

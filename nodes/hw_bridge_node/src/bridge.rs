@@ -766,16 +766,16 @@ impl Bridge {
             self.origins.pop_front();
         }
         self.origins.push_back((stamp, sample.timestamp_us));
-        self.io.state.publish_logged(
-            &self.node,
+        // the loop's writer: replaced when a reliable reader falls a window behind
+        self.io.state.publish_renewing(&mut self.node, || {
             topics::state_message(
                 stamp,
                 state.position_m,
                 state.velocity_m_s,
                 state.tilt_rad,
                 state.tilt_rate_rad_s,
-            ),
-        );
+            )
+        });
 
         if self.imu_grid.due(device_s) {
             self.publish_imu(stamp, state, sample);

@@ -129,7 +129,7 @@ impl Shell {
     /// contract in `rosnode::topics`).
     pub fn publish_clock_and_state(&mut self, state: &State, stamp: Time) {
         self.state
-            .publish_logged(&self.node, outputs::state_estimate(state, stamp));
+            .publish_renewing(&mut self.node, || outputs::state_estimate(state, stamp));
         if let Some(clock) = &self.clock {
             let result = clock.publish(Clock { clock: stamp });
             self.publish_failures.check(&self.node, CLOCK, result);

@@ -301,7 +301,7 @@ impl RosNode {
     }
 
     /// A publisher of `M` on topic `name` (resolved; DDS topic `rt/…`). A reliable one gets a
-    /// send window of [`crate::qos::RELIABLE_SEND_WINDOW`] samples (RustDDS takes it from the
+    /// send window of [`crate::qos::reliable_send_window`] samples (RustDDS takes it from the
     /// topic's resource limits, which ros2-client's profile cannot carry), so that a reader
     /// which stopped acknowledging does not fill it before its lease ends (`qos` module docs).
     pub fn publisher<M: RosMessage>(
@@ -314,7 +314,7 @@ impl RosNode {
             ros2_client::qos::Reliability::Reliable { .. }
                 if !crate::qos::legacy_blocking_publish() =>
             {
-                let window = crate::qos::RELIABLE_SEND_WINDOW;
+                let window = crate::qos::reliable_send_window()?;
                 let dds_qos = QosPolicies::from(&qos).modify_by(
                     &QosPolicyBuilder::new()
                         .resource_limits(policy::ResourceLimits {
@@ -352,9 +352,11 @@ impl RosNode {
         qos: QosProfile,
     ) -> Result<LoopPublisher<M>, NodeError> {
         Ok(LoopPublisher {
-            publisher: self.publisher(name, qos)?,
+            publisher: self.publisher(name, qos.clone())?,
             stats: PublishStats::new(name),
             timed: true,
+            name: name.to_string(),
+            qos,
         })
     }
 
@@ -530,6 +532,9 @@ pub struct LoopPublisher<M: serde::Serialize> {
     publisher: Publisher<M>,
     stats: PublishStats,
     timed: bool,
+    /// What the publisher was made from, to make it again ([`LoopPublisher::publish_renewing`]).
+    name: String,
+    qos: QosProfile,
 }
 
 /// How one [`LoopPublisher::publish`] went.
@@ -576,6 +581,11 @@ impl<M: serde::Serialize> LoopPublisher<M> {
     /// [`LoopPublisher::publish`], logging the first drop and the first failure on `node`.
     pub fn publish_logged(&mut self, node: &RosNode, message: M) -> Published {
         let outcome = self.publish(message);
+        self.log_first(node, outcome);
+        outcome
+    }
+
+    fn log_first(&self, node: &RosNode, outcome: Published) {
         let first = match outcome {
             Published::Sent => false,
             Published::Dropped => self.stats.dropped == 1,
@@ -595,7 +605,67 @@ impl<M: serde::Serialize> LoopPublisher<M> {
                 ),
             );
         }
-        outcome
+    }
+
+    /// [`LoopPublisher::publish_logged`], and when the send window is full, the writer is
+    /// replaced by a new one (same topic and QoS, a new GUID) and `message` published on it:
+    /// a reliable reader that fell a window behind (partitioned, or slower than the writer)
+    /// loses its backlog and starts again from the new writer, instead of holding the window
+    /// full for every reader, the loop's own included (`qos::reliable_send_window`). The new
+    /// writer reaches a reader only once that reader has discovered it (on the same host a
+    /// few ms measured), so the readers miss a few samples; each replacement is counted
+    /// (`renewed`) and logged. A replacement that fails leaves the old writer (a drop).
+    ///
+    /// `make` makes the message: called once, and again for the new writer (no clone, so no
+    /// allocation, on the usual path).
+    pub fn publish_renewing(&mut self, node: &mut RosNode, make: impl Fn() -> M) -> Published
+    where
+        M: RosMessage,
+    {
+        let outcome = self.publish(make());
+        let reliable = matches!(
+            self.qos.reliability,
+            ros2_client::qos::Reliability::Reliable { .. }
+        );
+        // the environment is read only on a drop: the usual path reads nothing
+        if !(outcome == Published::Dropped && reliable && crate::qos::renew_full_writers()) {
+            self.log_first(node, outcome);
+            return outcome;
+        }
+        let started = monotonic_ns();
+        match node.publisher::<M>(&self.name, self.qos.clone()) {
+            Ok(fresh) => {
+                // The old writer goes here: its readers unmatch it, its backlog is freed.
+                self.publisher = fresh;
+                let took_us = monotonic_ns().saturating_sub(started) as f64 / 1e3;
+                self.stats.renewed += 1;
+                self.stats.longest_renewal_us = self.stats.longest_renewal_us.max(took_us);
+                node.log(
+                    LogLevel::Warn,
+                    &format!(
+                        "publishing {}: the send window was full (a reliable reader fell {} samples behind): writer replaced in {:.1} ms ({} so far)",
+                        self.stats.topic,
+                        crate::qos::reliable_send_window().unwrap_or(crate::qos::RELIABLE_SEND_WINDOW),
+                        took_us / 1e3,
+                        self.stats.renewed
+                    ),
+                );
+                // Sent again on the new writer: not a drop unless that fails too.
+                self.stats.dropped -= 1;
+                self.publish_logged(node, make())
+            }
+            Err(e) => {
+                node.log(
+                    LogLevel::Error,
+                    &format!(
+                        "publishing {}: replacing the full writer failed: {e}",
+                        self.stats.topic
+                    ),
+                );
+                self.log_first(node, outcome);
+                outcome
+            }
+        }
     }
 
     pub fn stats(&self) -> &PublishStats {

@@ -13,6 +13,8 @@
 //! [`RELIABLE_SEND_WINDOW`] samples: 65 s at 1 kHz, longer than any of those leases, so the
 //! window of a 1 kHz topic never fills before a dead reader is dropped and its live readers
 //! keep getting every sample (`msgs/src/topics.rs` and docs/deployment.md say the same).
+//! A reader that is alive but slower than the writer is never dropped, though, and fills any
+//! window; so a loop's writer with a full window replaces itself ([`reliable_send_window`]).
 
 use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -33,9 +35,53 @@ pub fn legacy_blocking_publish() -> bool {
     std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref() == Ok("wait")
 }
 
+/// Whether a loop's reliable writer whose window is full is replaced
+/// ([`crate::LoopPublisher::publish_renewing`]): yes, unless `BALANCEBOT_RELIABLE_PUBLISH` is
+/// `wait` (above) or `drop` (the sample is dropped and the full writer kept, as before the
+/// replacement existed; only for comparison: tests/python/test_two_hosts.py fails with it).
+pub fn renew_full_writers() -> bool {
+    !matches!(
+        std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref(),
+        Ok("wait") | Ok("drop")
+    )
+}
+
 /// The reliable send window of every reliable writer a node creates, samples: how many
-/// unacknowledged samples its slowest reliable reader may owe before a publish is dropped.
+/// unacknowledged samples its slowest reliable reader may owe before a publish is refused
+/// (by default; [`reliable_send_window`]).
 pub const RELIABLE_SEND_WINDOW: i32 = 65_536;
+
+/// The largest window `BALANCEBOT_RELIABLE_SEND_WINDOW` may ask for: 2²⁰ samples, 17 min at
+/// 1 kHz (RustDDS keeps every unacknowledged sample, so the window is also memory).
+pub const MAX_RELIABLE_SEND_WINDOW: i32 = 1 << 20;
+
+/// The send window of reliable writers: `BALANCEBOT_RELIABLE_SEND_WINDOW` if set (a whole
+/// number of samples in 1‥=[`MAX_RELIABLE_SEND_WINDOW`]), else [`RELIABLE_SEND_WINDOW`].
+///
+/// # A slow reader, not only a dead one
+/// A reliable reader that is alive but slower than the writer (a workstation behind a link
+/// capped below the telemetry rate, or busy) is never dropped by its lease, so it fills any
+/// window: measured over a 1 Mbit/s cap, the robot's `state` window was full 65 s in, and every
+/// later `state` went to nobody, the robot's own controller included, which fell. So a loop's
+/// writer is replaced when its window is full ([`crate::LoopPublisher::publish_renewing`]):
+/// the slow reader loses its backlog, the local readers a few periods. A smaller window trades
+/// more replacements for a shorter repair after a partition (a 30 s backlog repaired over the
+/// link holds the workstation's recorder behind it for longer than the partition).
+pub fn reliable_send_window() -> Result<i32, crate::EnvError> {
+    match std::env::var("BALANCEBOT_RELIABLE_SEND_WINDOW") {
+        Err(_) => Ok(RELIABLE_SEND_WINDOW),
+        Ok(text) => parse_send_window(&text),
+    }
+}
+
+fn parse_send_window(text: &str) -> Result<i32, crate::EnvError> {
+    match text.trim().parse::<i32>() {
+        Ok(n) if (1..=MAX_RELIABLE_SEND_WINDOW).contains(&n) => Ok(n),
+        _ => Err(crate::EnvError(format!(
+            "BALANCEBOT_RELIABLE_SEND_WINDOW: {text:?} is not a whole number of samples in 1..={MAX_RELIABLE_SEND_WINDOW}"
+        ))),
+    }
+}
 
 /// Reliable, keep-last 10, volatile: state estimates, voltage commands, disturbances
 /// (rclcpp's default profile). A publish never waits for a full send window (module docs).
@@ -80,4 +126,20 @@ pub fn status() -> QosProfile {
 /// Services: reliable keep-last 10, volatile (rmw's services default).
 pub fn services() -> QosProfile {
     reliable()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn send_window_is_a_bounded_whole_number_of_samples() {
+        assert_eq!(parse_send_window("5000").unwrap(), 5000);
+        assert_eq!(parse_send_window(" 1 ").unwrap(), 1);
+        for bad in ["0", "-3", "1.5", "lots", "", "1048577"] {
+            let e = parse_send_window(bad).unwrap_err().0;
+            assert!(e.starts_with("BALANCEBOT_RELIABLE_SEND_WINDOW: "), "{e}");
+            assert!(e.contains("1..=1048576"), "{e}");
+        }
+    }
 }

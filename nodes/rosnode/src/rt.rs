@@ -583,6 +583,14 @@ pub struct PublishStats {
     pub longest_unpreempted_us: f64,
     /// Calls that took longer than 1 ms.
     pub over_1ms: u64,
+    /// Times the writer was replaced because its send window was full (a reliable reader had
+    /// fallen a whole window behind; `LoopPublisher::publish_renewing`).
+    #[serde(default)]
+    pub renewed: u64,
+    /// Longest replacement, µs: making the new writer and dropping the full one (the loop
+    /// waits for it; not in `longest_us`).
+    #[serde(default)]
+    pub longest_renewal_us: f64,
     /// The first calls that took longer than [`STALL_NS`], with their times (`kind` 1: did not
     /// wait, 1001: waited in DDS).
     #[serde(default)]
