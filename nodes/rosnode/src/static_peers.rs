@@ -23,12 +23,16 @@
 //! Where multicast does reach the peer, its readers get two copies; RTPS drops the duplicate by
 //! sequence number.
 //!
-//! The relay runs on its own thread (never a control loop's) under the normal scheduler
-//! (`SCHED_OTHER`, also in a node that made its threads `SCHED_FIFO` before the participant:
-//! telemetry to the peers waits for the loops, never the other way round), waits at most
-//! [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per round, never
-//! blocks on a send (a full send buffer drops the datagram, which reliable topics repair), logs
-//! send failures at most once per [`LOG_PERIOD`] per kind, and stops when the node is dropped.
+//! The relay runs on its own thread (never a control loop's), one SCHED_FIFO priority below
+//! the node's loops when they have one (`run.realtime_priority` p: the relay at p − 1, or
+//! `SCHED_OTHER` for p = 1), else under the normal scheduler: telemetry to the peers waits for
+//! the loops, never the other way round, and does not wait for everything else on the host
+//! (under SCHED_OTHER beside loops at FIFO 50 and a busy workstation on the same two cores, the
+//! relay fell 1.5 s behind and the workstation's bag lacked the run's last 1,526 states). It
+//! waits at most [`POLL_MS`] ms per round, handles at most [`BURST`] datagrams per socket per
+//! round, never blocks on a send (a full send buffer drops the datagram, which reliable topics
+//! repair), logs send failures at most once per [`LOG_PERIOD`] per kind, and stops when the
+//! node is dropped.
 
 use crate::console;
 use crate::discovery::EnvError;
@@ -334,10 +338,26 @@ impl Relay {
     fn run(&mut self, stop: &AtomicBool) {
         use std::os::fd::AsRawFd;
         // This thread inherited the creating thread's policy (a node's run.realtime_priority
-        // acts before its participant exists): back to SCHED_OTHER, which is always allowed.
-        let normal = libc::sched_param { sched_priority: 0 };
+        // acts before its participant exists): one FIFO priority below it (lowering is always
+        // allowed), SCHED_OTHER below priority 1.
+        let mut inherited = libc::sched_param { sched_priority: 0 };
+        // SAFETY: valid pointers for the calling thread (pid 0).
+        let policy = unsafe {
+            if libc::sched_getparam(0, &mut inherited) == 0 {
+                libc::sched_getscheduler(0)
+            } else {
+                libc::SCHED_OTHER
+            }
+        };
+        let (policy, priority) = match (policy, inherited.sched_priority) {
+            (libc::SCHED_FIFO, p) if p > 1 => (libc::SCHED_FIFO, p - 1),
+            _ => (libc::SCHED_OTHER, 0),
+        };
+        let below = libc::sched_param {
+            sched_priority: priority,
+        };
         // SAFETY: a valid sched_param for the calling thread (pid 0).
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) } != 0 {
+        if unsafe { libc::sched_setscheduler(0, policy, &below) } != 0 {
             let e = io::Error::last_os_error();
             self.warn(&format!(
                 "ROS_STATIC_PEERS: the relay keeps its inherited scheduling: {e}"
