@@ -15,19 +15,22 @@ cannot drift from what is tested.
 - Static peers (ROS_STATIC_PEERS on both hosts, multicast from the other host dropped by
   nftables, no viewer): the nodes discover each other over unicast (each relays its own
   multicast to the peer, nodes/rosnode/src/static_peers.rs), the workstation's bag holds every
-  state, and the nft counters show multicast was there and dropped. A static peer that is down
+  state, and the nft counters show multicast was there and dropped (the robot's nodes at the
+  normal priority here: see run_two_hosts). A static peer that is down
   or unreachable costs the robot nothing (it balances, stops cleanly, logs a line or two).
   BALANCEBOT_STATIC_PEERS_RELAY=off in the environment turns the relay off: the test then fails.
-- Faults: 10 % loss, a bandwidth cap below the telemetry rate, a 2 s partition (nftables
-  drop-all), 2 s of link down on the robot's side; with the controller on the robot all in one
-  run after 5 s clean, with the controller on the workstation one run per fault (not link
-  down). Robot-side controller: the robot stays up, no publish on the robot waits (longest < the watchdog), the
-  bag stays valid and what it lost per fault is counted. Workstation-side controller: the
-  plant's watchdog zeroes the motors within run.command_timeout_s of the last command it got,
-  and whether the robot is caught again or falls is reported; the time until /state reaches
-  the workstation again after the partition is measured.
-- BALANCEBOT_TWO_HOSTS_LONG=1 adds 1 % loss and a 30 s partition (both placements), and link
-  down with the controller on the workstation.
+- Faults: 1 % and 10 % loss, a bandwidth cap below the telemetry rate, a 2 s and a 30 s
+  partition (nftables drop-all), 2 s of link down on the robot's side; with the controller on
+  the robot all in one run after 5 s clean, with the controller on the workstation one run per
+  fault. Robot-side controller: the robot stays up, no `state` or `voltage_command` is dropped,
+  the 30 s partition makes the loop's writers replace themselves (the doc's `env-loop` window:
+  the partitioned recorder falls a window behind), no publish on the robot waits (longest <
+  10 ms), the bag stays valid and what it lost per fault is counted. Workstation-side
+  controller: the plant's watchdog zeroes the motors within run.command_timeout_s of the last
+  command it got, and whether the robot is caught again or falls is reported; the time until
+  /state reaches the workstation again after the partition is measured.
+  BALANCEBOT_RELIABLE_PUBLISH=drop in the environment (full windows drop, writers are not
+  replaced) makes the robot-side run fail: the robot falls during the 30 s partition.
 
 Every process is stopped with SIGTERM, then SIGKILL after 10 s (a failure); afterwards both
 namespaces must be empty of processes, and they are deleted on every path (a fixture
@@ -63,8 +66,10 @@ CLEAN_S = 5.0
 COMMAND_TIMEOUT_S = 0.05  # run.command_timeout_s in the doc's plant line
 FALL_RAD = 0.8  # the controller's safety.fall_tilt_limit_rad
 UPRIGHT_RAD = 0.2  # "balances": |tilt| stays below this
+# Longest publish on the robot across the faults: a replaced writer's first publishes and the
+# workstation's load on the same two cores (measured 0.7–2.6 ms at load 4–9) stay well below it.
+LONGEST_PUBLISH_MS = 10.0
 CAP_RATE = "1mbit"  # below the measured telemetry rate (asserted)
-LONG = os.environ.get("BALANCEBOT_TWO_HOSTS_LONG") == "1"
 
 _tags = itertools.count()
 
@@ -308,9 +313,15 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
     b = hosts.blocks
     env = exports(b["env-subnet"])
     robot_env, ws_env = dict(env), dict(env)
+    loop_env = exports(b["env-loop"])  # the loop's nodes, wherever they run
     ws_lines = block_lines(b["workstation"])
     robot_lines = block_lines(b["robot"])
     if static_peers:
+        # The robot's nodes at the normal priority here: the relay sends the workstation 2.6
+        # times SUBNET's traffic, and with the robot's loops at SCHED_FIFO on the same two
+        # cores the workstation's recorder overflowed its socket buffer and the bag lacked
+        # 1,100-4,800 of ~4,000 states (docs/deployment.md, *Static peers*)
+        robot_lines = [re.sub(r" -p run\.realtime_priority:=\d+", "", line) for line in robot_lines]
         hosts.sh("multicast-off")
         robot_env.update(exports(b["env-static-robot"]))
         ws_env.update(exports(b["env-static-ws"]))
@@ -329,14 +340,14 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
     viewer = procs.get("two_host_viewer")
     if viewer:
         assert viewer.wait_line("viewer-ready", DISCOVERY_TIMEOUT_S), "viewer not ready"
-    procs["plant_sim"] = hosts.start("robot", plant_line, robot_env)
+    procs["plant_sim"] = hosts.start("robot", plant_line, {**robot_env, **loop_env})
     started = time.time()
     run.plant_started_wall = started
     seen = viewer.wait_line("viewer-first-state", DISCOVERY_TIMEOUT_S) if viewer else None
     run.viewer_discovery_s = None if seen is None else seen - started
     time.sleep(1.5 if seen else 5.0)  # the recorder is on the viewer's host: give it as long again
     procs["controller"] = hosts.start("robot" if controller_on == "robot" else "ws", controller_line,
-                                      robot_env if controller_on == "robot" else ws_env)
+                                      {**(robot_env if controller_on == "robot" else ws_env), **loop_env})
     connected = procs["plant_sim"].wait_line("balancebot-ready plant_sim", DISCOVERY_TIMEOUT_S)
     assert connected, f"the loop never connected:\n{procs['plant_sim'].stderr()}\n{procs['controller'].stderr()}"
     run.connected_wall = connected
@@ -360,6 +371,7 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
 
     run.rows = read_rows(hosts.dir / "plant.csv")
     run.plant_timing = timing_line(procs["plant_sim"])
+    run.controller_timing = timing_line(procs["controller"])
     run.viewer = json.loads((hosts.dir / "viewer.json").read_text()) if viewer else {"count": None, "gaps": []}
     bag = hosts.dir / "bag"
     run.bag_states, run.bag_commands, run.bag_imus, run.bag_counts = read_bag(bag)
@@ -474,6 +486,8 @@ def report(request, figures: dict):
 def summary(run: Run) -> dict:
     t = run.plant_timing
     state = next(p for p in t["publishers"] if p["topic"] == "state")
+    c = run.controller_timing
+    command = next(p for p in c["publishers"] if p["topic"] == "voltage_command")
     return {
         "controller_on": run.controller_on,
         "viewer_discovery_s": run.viewer_discovery_s,
@@ -482,7 +496,18 @@ def summary(run: Run) -> dict:
         "rows": len(run.rows),
         "state_publishes": state["calls"],
         "state_dropped_by_plant": state["dropped"],
+        "state_renewed": state.get("renewed", 0),
+        "state_longest_renewal_ms": state.get("longest_renewal_us", 0.0) / 1e3,
         "longest_publish_ms": max(p["longest_us"] for p in t["publishers"]) / 1e3,
+        "controller": {
+            "answers": c["cycles"],
+            "missed": c["missed"],
+            "voltage_command_dropped": command["dropped"],
+            "voltage_command_renewed": command.get("renewed", 0),
+            "longest_renewal_ms": command.get("longest_renewal_us", 0.0) / 1e3,
+            "longest_publish_ms": max(p["longest_us"] for p in c["publishers"]) / 1e3,
+            "longest_waited_in_dds_ms": max(p["longest_blocked_us"] for p in c["publishers"]) / 1e3,
+        },
         "bag_info": run.bag_info,
         "rows_missing_from_bag": run.row_in_bag.count(False),
         "viewer_states": run.viewer["count"],
@@ -620,8 +645,7 @@ LINK_DOWN_2 = ("link down 2 s", "linkdown-on", "linkdown-off", 2.0, 4.0, {})
 
 def test_faults_with_the_controller_on_the_robot(hosts, request):
     """All faults in one run, one after another: the robot must stay up through all of them."""
-    plan = (LOSS_1, LOSS_10, CAP, PARTITION_2, LINK_DOWN_2, PARTITION_30) if LONG else \
-        (LOSS_10, CAP, PARTITION_2, LINK_DOWN_2)
+    plan = (LOSS_1, LOSS_10, CAP, PARTITION_2, LINK_DOWN_2, PARTITION_30)
     # a fall after 0 V rows is no excuse here: on the robot, only the link changed
     run, retried = until_conclusive(hosts, lambda: run_two_hosts(hosts, controller_on="robot", faults=plan),
                                     zeros_count=False)
@@ -631,14 +655,19 @@ def test_faults_with_the_controller_on_the_robot(hosts, request):
     assert_clean_exit(run)
     assert run.telemetry_bit_s > 1e6, f"telemetry {run.telemetry_bit_s:.0f} bit/s: the cap is not below it"
     assert figures["max_abs_tilt_rad"] < UPRIGHT_RAD, "the robot fell with its controller on board"
-    assert figures["longest_publish_ms"] < COMMAND_TIMEOUT_S * 1e3, "a publish on the robot waited"
+    assert figures["state_dropped_by_plant"] == 0, figures
+    assert figures["controller"]["voltage_command_dropped"] == 0, figures
+    # the recorder is a window behind 5 s into the 30 s partition: both writers replaced
+    assert figures["state_renewed"] >= 1 and figures["controller"]["voltage_command_renewed"] >= 1, figures
+    longest = max(figures["longest_publish_ms"], figures["controller"]["longest_publish_ms"])
+    assert longest < LONGEST_PUBLISH_MS, f"a publish on the robot waited {longest} ms"
     assert_bag_whole(run)
     for w in windows:
         resumed = w["recorder_resumed_after_s"]
         assert resumed is not None and resumed < 15.0, f"{w['fault']}: the recorder did not get /state again"
 
 
-WS_FAULTS = [LOSS_10, CAP, PARTITION_2] + ([LOSS_1, LINK_DOWN_2, PARTITION_30] if LONG else [])
+WS_FAULTS = [LOSS_10, CAP, PARTITION_2, LOSS_1, LINK_DOWN_2, PARTITION_30]
 
 
 @pytest.mark.parametrize("fault", WS_FAULTS, ids=[f[0].replace(" ", "").replace("%", "pc") for f in WS_FAULTS])
