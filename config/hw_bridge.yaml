@@ -13,8 +13,8 @@ hw_bridge:
     hil:
       forward_disturbance: false   # send /disturbance as the HIL-only ExternalInput frame
     telemetry:                     # imu and joint_states go out with a state, at most every period
-      imu_rate_hz: 100.0           # /imu rate, Hz (> 0); 1000 (≥ 1/run.control_period_s): every state
-      joint_states_rate_hz: 100.0  # /joint_states rate, Hz (> 0), as imu_rate_hz
+      imu_rate_hz: 0.0             # /imu rate, Hz; 0 (or ≥ 1/run.control_period_s): every state
+      joint_states_rate_hz: 0.0    # /joint_states rate, Hz, as imu_rate_hz (both 100: 5,000 syscalls/s fewer)
     run:                           # the keys a launcher gives plant_sim in realtime mode
       time_mode: realtime          # lockstep is refused: hardware runs on the wall clock
       control_period_s: 0.001      # state publication and motor-command refresh period

@@ -20,7 +20,7 @@
 //! states that fall on their own grids (`telemetry.*_rate_hz`), with the same stamp.
 //! Safety time is this process's monotonic clock.
 
-use crate::config::{BridgeConfig, LONG_ABOUT, NODE_NAME};
+use crate::config::{BridgeConfig, LONG_ABOUT, NODE_NAME, TelemetryConfig};
 use crate::link::{SerialLink, WriteOutcome};
 use crate::status;
 use balancebot_msgs::builtin_interfaces::Time;
@@ -206,9 +206,12 @@ impl Bridge {
             origins: VecDeque::with_capacity(ORIGIN_MEMORY),
             imu_clock: TimestampUnwrapper::default(),
             publish_grid: PublishGrid::new(period_s),
-            imu_grid: PublishGrid::with_slack(1.0 / telemetry.imu_rate_hz, 0.25 * period_s),
+            imu_grid: PublishGrid::with_slack(
+                TelemetryConfig::period_s(telemetry.imu_rate_hz),
+                0.25 * period_s,
+            ),
             joints_grid: PublishGrid::with_slack(
-                1.0 / telemetry.joint_states_rate_hz,
+                TelemetryConfig::period_s(telemetry.joint_states_rate_hz),
                 0.25 * period_s,
             ),
             fault_bits: 0,
@@ -1083,7 +1086,8 @@ mod tests {
     /// Telemetry grids see only the published states' times.
     fn telemetry(state_period_s: f64, rate_hz: f64, jitter_s: f64) -> Vec<f64> {
         let mut states = PublishGrid::new(state_period_s);
-        let mut imu = PublishGrid::with_slack(1.0 / rate_hz, 0.25 * state_period_s);
+        let mut imu =
+            PublishGrid::with_slack(TelemetryConfig::period_s(rate_hz), 0.25 * state_period_s);
         (0..1000)
             .map(|k| k as f64 * 0.001 + if k % 2 == 0 { jitter_s } else { -jitter_s })
             .filter(|t| states.due(*t))
@@ -1093,7 +1097,9 @@ mod tests {
 
     #[test]
     fn telemetry_rates_pick_states() {
-        // at or above the control rate: every state, jitter or not
+        // 0 Hz (the default) or at or above the control rate: every state, jitter or not
+        assert_eq!(telemetry(0.001, 0.0, 0.00002).len(), 1000);
+        assert_eq!(telemetry(0.002, 0.0, 0.00002).len(), 500);
         assert_eq!(telemetry(0.001, 1000.0, 0.00002).len(), 1000);
         assert_eq!(telemetry(0.001, 5000.0, 0.00002).len(), 1000);
         assert_eq!(telemetry(0.002, 1000.0, 0.0).len(), 500);

@@ -103,12 +103,13 @@ impl Validate for HilConfig {
 }
 
 /// How often the telemetry topics go out: `imu` and `joint_states` are for tools (ros2 bag,
-/// rviz, `balancebot analyze`), not for the loop, which closes on `state` (every period).
+/// rviz, `balancebot analyze`), not for the loop, which closes on `state` (every period). Each
+/// publish costs the loop three system calls and wakes RustDDS's event loop thread, read or not.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TelemetryConfig {
-    /// `imu` rate, Hz; published with a state, so a rate at or above 1/run.control_period_s
-    /// publishes it with every state.
+    /// `imu` rate, Hz; published with a state, so 0 (or a rate at or above
+    /// 1/run.control_period_s) publishes it with every state.
     pub imu_rate_hz: f64,
     /// `joint_states` rate, Hz (as `imu_rate_hz`).
     pub joint_states_rate_hz: f64,
@@ -123,10 +124,17 @@ impl Default for TelemetryConfig {
     }
 }
 
-/// Default of both telemetry rates: at 1 kHz the two topics took over half of the bridge's CPU
-/// (RustDDS wakes its event loop thread for every sample, read or not; BENCHMARKS.md), and
-/// 100 Hz is what monitoring, bags and rviz need. `1000` (or more) restores one per state.
-pub const DEFAULT_TELEMETRY_RATE_HZ: f64 = 100.0;
+/// Default of both telemetry rates: with every state, as plant_sim publishes them. 100 Hz
+/// saves the loop 5,000 system calls a second at 1 kHz, but no CPU that hw_loop_bench could
+/// tell from its noise (BENCHMARKS.md), so the default stays what users see from plant_sim.
+pub const DEFAULT_TELEMETRY_RATE_HZ: f64 = 0.0;
+
+impl TelemetryConfig {
+    /// The grid period of a telemetry rate, s: 0 (every state) for 0 Hz.
+    pub fn period_s(rate_hz: f64) -> f64 {
+        if rate_hz > 0.0 { 1.0 / rate_hz } else { 0.0 }
+    }
+}
 
 impl Validate for TelemetryConfig {
     fn validate(&self) -> Result<(), ParamError> {
@@ -134,11 +142,11 @@ impl Validate for TelemetryConfig {
             ("imu_rate_hz", self.imu_rate_hz),
             ("joint_states_rate_hz", self.joint_states_rate_hz),
         ] {
-            if !(value.is_finite() && value > 0.0) {
+            if !(value.is_finite() && value >= 0.0) {
                 return Err(ParamError::new(
                     key,
                     format!(
-                        "must be a rate > 0 Hz (at or above 1/run.control_period_s: with every state; got {value})"
+                        "must be a rate ≥ 0 Hz (0 or at least 1/run.control_period_s: with every state; got {value})"
                     ),
                 ));
             }
@@ -288,8 +296,8 @@ PARAMETERS (--ros-args --params-file FILE -p key:=value, node `hw_bridge`; confi
   status_period_s          hw_bridge/status period, s                      [0.05]
   heartbeat_period_s       HostHeartbeat period, s (≤ 0.1)                 [0.05]
   hil.forward_disturbance  send disturbance as the HIL-only frame          [false]
-  telemetry.imu_rate_hz    imu rate, Hz (> 0; ≥ 1/run.control_period_s: with every state) [100]
-  telemetry.joint_states_rate_hz  joint_states rate, Hz (as imu_rate_hz)   [100]
+  telemetry.imu_rate_hz    imu rate, Hz (0 or ≥ 1/run.control_period_s: with every state) [0]
+  telemetry.joint_states_rate_hz  joint_states rate, Hz (as imu_rate_hz)   [0]
   run.time_mode            realtime only (lockstep is refused)             [realtime]
   run.control_period_s     state publication / command refresh period, s   [0.001]
   run.duration_s           run length after connecting, s (0 = forever)    [0]
@@ -364,7 +372,11 @@ mod tests {
                 "heartbeat_period_s",
             ),
             (
-                "{port: /dev/x, telemetry: {imu_rate_hz: 0}}",
+                "{port: /dev/x, telemetry: {imu_rate_hz: -0.1}}",
+                "telemetry.imu_rate_hz",
+            ),
+            (
+                "{port: /dev/x, telemetry: {imu_rate_hz: .inf}}",
                 "telemetry.imu_rate_hz",
             ),
             (
