@@ -15,7 +15,11 @@
 //!   brings that back, and this test then fails on its first attempt);
 //! - its longest publish call that was not preempted ≤ 1 ms (wall clock, waits inside DDS
 //!   included; a call during which the scheduler gave the core to another thread holds that
-//!   thread's time, and is counted apart), and no call that waited longer than 1 ms;
+//!   thread's time, and is counted apart), or ≤ the baseline's own longest when that was
+//!   longer (a call that neither waited nor was preempted is slow only when the hypervisor
+//!   stopped the VM: seen in CI at 08:54 UTC, 1,015–1,154 µs in fault runs against
+//!   876–1,621 µs in their baselines, no call waiting over 103 µs), and no call that waited
+//!   longer than 1 ms (what a reader can cause: ros2-client's wait blocked 100–1,155 ms);
 //! - its missed deadlines ≤ the baseline's + 1 % of its cycles.
 //!
 //! The last two are wall-clock figures, which this VM's stalls of whole processes (tens of
@@ -202,11 +206,13 @@ fn judge(node: &str, baseline: &TimingReport, fault: &TimingReport) -> Result<()
     );
     assert!(fault.cycles > 1_000, "{node}: only {} cycles", fault.cycles);
     let longest = fault.longest_unpreempted_publish_us();
+    // the machine's own floor in this attempt: the baseline ran the same nodes without readers
+    let floor = PUBLISH_LIMIT_US.max(baseline.longest_unpreempted_publish_us());
     let allowed_missed = baseline.missed + fault.cycles / 100;
     let mut spoiled = Vec::new();
-    if longest > PUBLISH_LIMIT_US || blocked > PUBLISH_LIMIT_US {
+    if longest > floor || blocked > PUBLISH_LIMIT_US {
         spoiled.push(format!(
-            "longest publish that was not preempted {longest:.0} µs, the longest that waited {blocked:.0} µs: {:?}",
+            "longest publish that was not preempted {longest:.0} µs (allowed {floor:.0}), the longest that waited {blocked:.0} µs: {:?}",
             fault.publishers
         ));
     }
