@@ -91,7 +91,11 @@ impl SerialLink {
     /// line) is an error: with the port non-blocking, "nothing yet" is `EAGAIN`, never 0, and
     /// the loop's wait would report a hung-up port ready on every pass.
     pub fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        match read_available(&mut RawPort(self.raw_fd()), buf) {
+        let mut port = RawPort {
+            fd: self.raw_fd(),
+            wait_once: None,
+        };
+        match read_available(&mut port, buf) {
             Ok(0) if !buf.is_empty() => Err(std::io::Error::new(
                 ErrorKind::UnexpectedEof,
                 "the line hung up",
@@ -103,35 +107,27 @@ impl SerialLink {
     /// Writes `bytes` whole; a full buffer is waited on for at most the open's timeout, then
     /// what is left of the frame is dropped.
     pub fn write(&mut self, bytes: &[u8]) -> WriteOutcome {
-        let fd = self.raw_fd();
-        let mut rest = bytes;
-        let mut waited = false;
-        while !rest.is_empty() {
-            match RawPort(fd).write(rest) {
-                Ok(0) => return WriteOutcome::Dropped,
-                Ok(n) => rest = &rest[n..],
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                    // At most one wait per frame, so that a stuck line costs one timeout.
-                    if waited || !wait_writable(fd, self.timeout) {
-                        return WriteOutcome::Dropped;
-                    }
-                    waited = true;
-                }
-                Err(e) => return WriteOutcome::Failed(e),
-            }
-        }
-        WriteOutcome::Sent
+        // At most one wait per frame, so that a stuck line costs one timeout.
+        let mut port = RawPort {
+            fd: self.raw_fd(),
+            wait_once: Some(self.timeout),
+        };
+        write_frame(&mut port, bytes)
     }
 }
 
-/// Plain `read`/`write` on a descriptor somebody else owns.
-struct RawPort(std::os::fd::RawFd);
+/// Plain `read`/`write` on a descriptor somebody else owns. A write that finds the buffer
+/// full waits for room once, for `wait_once`, and tries again; after that (or with `None`) it
+/// reports `WouldBlock`.
+struct RawPort {
+    fd: std::os::fd::RawFd,
+    wait_once: Option<Duration>,
+}
 
 impl Read for RawPort {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         // SAFETY: reads at most `buf.len()` bytes into `buf` from an open descriptor.
-        let n = unsafe { libc::read(self.0, buf.as_mut_ptr().cast(), buf.len()) };
+        let n = unsafe { libc::read(self.fd, buf.as_mut_ptr().cast(), buf.len()) };
         if n < 0 {
             Err(std::io::Error::last_os_error())
         } else {
@@ -142,12 +138,20 @@ impl Read for RawPort {
 
 impl Write for RawPort {
     fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
-        // SAFETY: writes at most `bytes.len()` bytes of `bytes` to an open descriptor.
-        let n = unsafe { libc::write(self.0, bytes.as_ptr().cast(), bytes.len()) };
-        if n < 0 {
-            Err(std::io::Error::last_os_error())
-        } else {
-            Ok(n as usize)
+        loop {
+            // SAFETY: writes at most `bytes.len()` bytes of `bytes` to an open descriptor.
+            let n = unsafe { libc::write(self.fd, bytes.as_ptr().cast(), bytes.len()) };
+            if n >= 0 {
+                return Ok(n as usize);
+            }
+            let e = std::io::Error::last_os_error();
+            if e.kind() == ErrorKind::WouldBlock
+                && let Some(timeout) = self.wait_once.take()
+                && wait_writable(self.fd, timeout)
+            {
+                continue;
+            }
+            return Err(e);
         }
     }
 
