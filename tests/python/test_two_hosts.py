@@ -30,7 +30,8 @@ cannot drift from what is tested.
   command it got, and whether the robot is caught again or falls is reported; the time until
   /state reaches the workstation again after the partition is measured.
   BALANCEBOT_RELIABLE_PUBLISH=drop in the environment (full windows drop, writers are not
-  replaced) makes the robot-side run fail: the robot falls during the 30 s partition.
+  replaced) makes the robot-side run fail: the robot falls once a window is full (measured:
+  58,655 states dropped).
 
 Every process is stopped with SIGTERM, then SIGKILL after 10 s (a failure); afterwards both
 namespaces must be empty of processes, and they are deleted on every path (a fixture
@@ -657,7 +658,8 @@ def test_faults_with_the_controller_on_the_robot(hosts, request):
     assert figures["max_abs_tilt_rad"] < UPRIGHT_RAD, "the robot fell with its controller on board"
     assert figures["state_dropped_by_plant"] == 0, figures
     assert figures["controller"]["voltage_command_dropped"] == 0, figures
-    # the recorder is a window behind 5 s into the 30 s partition: both writers replaced
+    # the recorder is a window (env-loop: 10,000 samples, 10 s) behind in the 30 s partition:
+    # both writers replaced
     assert figures["state_renewed"] >= 1 and figures["controller"]["voltage_command_renewed"] >= 1, figures
     longest = max(figures["longest_publish_ms"], figures["controller"]["longest_publish_ms"])
     assert longest < LONGEST_PUBLISH_MS, f"a publish on the robot waited {longest} ms"
