@@ -311,8 +311,11 @@ impl RosNode {
     ) -> Result<Publisher<M>, NodeError> {
         let topic_name = self.ros_name(name)?;
         let topic = match qos.reliability {
+            // (the legacy comparison keeps RustDDS's window unless one is asked for, so that
+            // the stall test can fill it in seconds with either behaviour)
             ros2_client::qos::Reliability::Reliable { .. }
-                if !crate::qos::legacy_blocking_publish() =>
+                if !crate::qos::legacy_blocking_publish()
+                    || std::env::var_os("BALANCEBOT_RELIABLE_SEND_WINDOW").is_some() =>
             {
                 let window = crate::qos::reliable_send_window()?;
                 let dds_qos = QosPolicies::from(&qos).modify_by(

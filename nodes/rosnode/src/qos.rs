@@ -29,8 +29,8 @@ pub fn sensor_data() -> QosProfile {
 
 /// `BALANCEBOT_RELIABLE_PUBLISH=wait` in the environment restores ros2-client's default for
 /// every reliable writer (wait up to 100 ms for a full window of RustDDS's default 8192
-/// samples). Only for comparison: `tests/tests/loop_stalls.rs` fails with it, as the nodes
-/// did before.
+/// samples, or of `BALANCEBOT_RELIABLE_SEND_WINDOW` when that is set). Only for comparison:
+/// `tests/tests/loop_stalls.rs` fails with it, as the nodes did before.
 pub fn legacy_blocking_publish() -> bool {
     std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref() == Ok("wait")
 }
