@@ -4,11 +4,14 @@
 
 use balancebot_msgs::AppliedDisturbance;
 use rosnode::{DdsConfig, NodeSetup, RosArgs, RosNode, ServiceFraming, qos, topics};
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+
+pub mod stalls;
 
 /// The folder of the release binaries the tests start as processes: `BALANCEBOT_BIN_DIR`, else
 /// `$CARGO_TARGET_DIR/release`, else the workspace's `target/release`.
@@ -59,7 +62,7 @@ pub struct NodeProcess {
 impl NodeProcess {
     /// Starts `binary` with `args` in ROS domain `domain`, logs as `dir/<tag>.out|.err`. The
     /// environment's RMW choice and static peers are removed so that only loopback discovery
-    /// is in play.
+    /// is in play. The node is SIGKILLed by the kernel when the thread that started it ends.
     pub fn spawn<S: AsRef<std::ffi::OsStr>>(
         binary: &Path,
         tag: &str,
@@ -67,10 +70,35 @@ impl NodeProcess {
         domain: u16,
         args: &[S],
     ) -> NodeProcess {
+        NodeProcess::spawn_with_env(binary, tag, dir, domain, args, &[])
+    }
+
+    /// [`NodeProcess::spawn`] with `env` added to the process's environment.
+    pub fn spawn_with_env<S: AsRef<std::ffi::OsStr>>(
+        binary: &Path,
+        tag: &str,
+        dir: &Path,
+        domain: u16,
+        args: &[S],
+        env: &[(&str, String)],
+    ) -> NodeProcess {
         let stdout = dir.join(format!("{tag}.out"));
         let stderr = dir.join(format!("{tag}.err"));
-        let child = Command::new(binary)
+        let mut command = Command::new(binary);
+        // The kernel kills the node when the thread that started it ends: a test or bench
+        // killed by a signal (no Drop runs) leaves no node behind.
+        // SAFETY: prctl is async-signal-safe, and nothing else runs between fork and exec.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = command
             .args(args)
+            .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
             .env("ROS_DOMAIN_ID", domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env_remove("RMW_IMPLEMENTATION")

@@ -30,9 +30,11 @@
 //! (`tests/tests/loop_stalls.rs`): with ros2-client's default instead (wait up to 100 ms,
 //! RustDDS's 8,192-sample window), two reliable readers SIGSTOPped then SIGKILLed stalled
 //! plant_sim's `state` publish 100–1,155 ms per call with 378 samples dropped in a 14 s run,
-//! and hw_bridge's 100 ms with 85 dropped; with this choice no sample is dropped and the
-//! longest publish that was not preempted stays below 1 ms on plant_sim, hw_bridge and the
-//! controller.
+//! and hw_bridge's 100 ms with 85 dropped; with this choice no sample is dropped and no publish
+//! waits for the readers, on plant_sim, hw_bridge and the controller (the test runs them with a
+//! 1,000-sample window, which the stopped readers fill, so the writers replace themselves; see
+//! below). How long the calls take beside a baseline without stopped readers, against the 1 ms
+//! goal, is in BENCHMARKS.md ("Readers that stop acknowledging").
 //!
 //! A reader that is alive but slower than the writer (a workstation behind a link capped below
 //! the telemetry rate) is never dropped by its lease and fills any window: measured over a
