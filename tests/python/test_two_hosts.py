@@ -24,8 +24,8 @@ cannot drift from what is tested.
   the robot all in one run after 5 s clean, with the controller on the workstation one run per
   fault. Robot-side controller: the robot stays up, no `state` or `voltage_command` is dropped,
   the 30 s partition makes the loop's writers replace themselves (the doc's `env-loop` window:
-  the partitioned recorder falls a window behind), no publish on the robot waits (longest <
-  10 ms), the bag stays valid and what it lost per fault is counted. Workstation-side
+  the partitioned recorder falls a window behind), no publish on the robot waits inside DDS
+  for 50 ms or more (a full window's wait is 100 ms a call), the bag stays valid and what it lost per fault is counted. Workstation-side
   controller: the plant's watchdog zeroes the motors within run.command_timeout_s of the last
   command it got, and whether the robot is caught again or falls is reported; the time until
   /state reaches the workstation again after the partition is measured.
@@ -67,9 +67,13 @@ CLEAN_S = 5.0
 COMMAND_TIMEOUT_S = 0.05  # run.command_timeout_s in the doc's plant line
 FALL_RAD = 0.8  # the controller's safety.fall_tilt_limit_rad
 UPRIGHT_RAD = 0.2  # "balances": |tilt| stays below this
-# Longest publish on the robot across the faults: a replaced writer's first publishes and the
-# workstation's load on the same two cores (measured 0.7–2.6 ms at load 4–9) stay well below it.
-LONGEST_PUBLISH_MS = 10.0
+# Longest publish on the robot that waited inside DDS, across the faults. What a reader causes
+# is the reliable writer's wait for room, 100 ms a call (ros2-client's default when full); a
+# replaced writer's first publishes and locks RustDDS's own thread holds stay far below it
+# (longest publish in all measured 0.7–2.6 ms at load 4–9, but this VM stops whole processes
+# for tens of ms, so wall-clock bounds on calls that did not wait belong to a benchmark:
+# BENCHMARKS.md "Readers that stop acknowledging").
+READER_WAIT_MS = 50.0
 CAP_RATE = "1mbit"  # below the measured telemetry rate (asserted)
 
 _tags = itertools.count()
@@ -500,6 +504,7 @@ def summary(run: Run) -> dict:
         "state_renewed": state.get("renewed", 0),
         "state_longest_renewal_ms": state.get("longest_renewal_us", 0.0) / 1e3,
         "longest_publish_ms": max(p["longest_us"] for p in t["publishers"]) / 1e3,
+        "longest_waited_in_dds_ms": max(p["longest_blocked_us"] for p in t["publishers"]) / 1e3,
         "controller": {
             "answers": c["cycles"],
             "missed": c["missed"],
@@ -661,8 +666,8 @@ def test_faults_with_the_controller_on_the_robot(hosts, request):
     # the recorder is a window (env-loop: 10,000 samples, 10 s) behind in the 30 s partition:
     # both writers replaced
     assert figures["state_renewed"] >= 1 and figures["controller"]["voltage_command_renewed"] >= 1, figures
-    longest = max(figures["longest_publish_ms"], figures["controller"]["longest_publish_ms"])
-    assert longest < LONGEST_PUBLISH_MS, f"a publish on the robot waited {longest} ms"
+    waited = max(figures["longest_waited_in_dds_ms"], figures["controller"]["longest_waited_in_dds_ms"])
+    assert waited < READER_WAIT_MS, f"a publish on the robot waited {waited} ms inside DDS"
     assert_bag_whole(run)
     for w in windows:
         resumed = w["recorder_resumed_after_s"]
