@@ -224,6 +224,36 @@ fn bad_parameter_exits_1_naming_the_key() {
 }
 
 #[test]
+fn bad_publish_settings_in_the_environment_exit_1_naming_the_variable() {
+    for (variable, value) in [
+        ("BALANCEBOT_RELIABLE_PUBLISH", "wiat"),
+        ("BALANCEBOT_RELIABLE_SEND_WINDOW", "0"),
+    ] {
+        // a value taken for the default would start the node: it is killed after 10 s
+        let mut child = Command::new(env!("CARGO_BIN_EXE_plant_sim"))
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env(variable, value)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while child.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let _ = child.kill();
+        let output = child.wait_with_output().unwrap();
+        assert_eq!(output.status.code(), Some(1), "{variable}={value}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(variable) && stderr.contains(value),
+            "{stderr}"
+        );
+    }
+}
+
+#[test]
 fn help_documents_topics_and_parameters() {
     let output = Command::new(env!("CARGO_BIN_EXE_plant_sim"))
         .arg("--help")

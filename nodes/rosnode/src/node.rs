@@ -193,6 +193,9 @@ impl RosNode {
         names::expand("~", &namespace, &name)?;
         let parameters = load_parameters(setup.parameters, ros_args, &name)?;
         let min_stderr_level = parse_log_level(&ros_args.log_levels, &name)?;
+        // read once, here, so that a bad value stops the node before its participant exists
+        crate::qos::publish_mode()?;
+        crate::qos::reliable_send_window()?;
         // host names are looked up once, before any DDS socket exists; the relay's sockets are
         // bound before the participant, which announces itself while it is built
         let static_peers = setup.dds.static_peer_addresses()?;

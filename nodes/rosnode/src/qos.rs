@@ -18,6 +18,7 @@
 
 use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
+use std::sync::OnceLock;
 
 /// rclcpp's `SensorDataQoS`: best-effort, keep-last 5, volatile (IMU, joint states).
 pub fn sensor_data() -> QosProfile {
@@ -27,23 +28,56 @@ pub fn sensor_data() -> QosProfile {
         .durability(Durability::Volatile)
 }
 
-/// `BALANCEBOT_RELIABLE_PUBLISH=wait` in the environment restores ros2-client's default for
-/// every reliable writer (wait up to 100 ms for a full window of RustDDS's default 8192
-/// samples, or of `BALANCEBOT_RELIABLE_SEND_WINDOW` when that is set). Only for comparison:
-/// `tests/tests/loop_stalls.rs` fails with it, as the nodes did before.
-pub fn legacy_blocking_publish() -> bool {
-    std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref() == Ok("wait")
+/// What a node's reliable writers do when their send window is full:
+/// `BALANCEBOT_RELIABLE_PUBLISH` in the environment, read once per process ([`publish_mode`]).
+/// Only [`PublishMode::Renew`] is for use; the other two bring back the old behaviours, for
+/// comparison.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PublishMode {
+    /// Unset (or `renew`): the publish returns at once; a loop's writer replaces itself
+    /// ([`crate::LoopPublisher::publish_renewing`]).
+    Renew,
+    /// `drop`: the publish returns at once and the sample is dropped; the full writer is
+    /// kept, as before the replacement existed (tests/python/test_two_hosts.py fails with it).
+    Drop,
+    /// `wait`: ros2-client's default, the publish waits up to 100 ms for room in a window of
+    /// RustDDS's default 8192 samples, or of `BALANCEBOT_RELIABLE_SEND_WINDOW` when that is
+    /// set (`tests/tests/loop_stalls.rs` fails with it, as the nodes did before).
+    Wait,
 }
 
-/// Whether a loop's reliable writer whose window is full is replaced
-/// ([`crate::LoopPublisher::publish_renewing`]): yes, unless `BALANCEBOT_RELIABLE_PUBLISH` is
-/// `wait` (above) or `drop` (the sample is dropped and the full writer kept, as before the
-/// replacement existed; only for comparison: tests/python/test_two_hosts.py fails with it).
+impl PublishMode {
+    fn parse(text: Option<&str>) -> Result<PublishMode, crate::EnvError> {
+        match text.map(str::trim) {
+            None | Some("") | Some("renew") => Ok(PublishMode::Renew),
+            Some("drop") => Ok(PublishMode::Drop),
+            Some("wait") => Ok(PublishMode::Wait),
+            Some(other) => Err(crate::EnvError(format!(
+                "BALANCEBOT_RELIABLE_PUBLISH: {other:?} is not renew, drop or wait"
+            ))),
+        }
+    }
+}
+
+/// `BALANCEBOT_RELIABLE_PUBLISH`, parsed the first time it is asked for
+/// ([`crate::RosNode::new`] asks before the participant exists, so a bad value stops the node
+/// with one line).
+pub fn publish_mode() -> Result<PublishMode, crate::EnvError> {
+    static MODE: OnceLock<Result<PublishMode, crate::EnvError>> = OnceLock::new();
+    MODE.get_or_init(|| {
+        PublishMode::parse(std::env::var("BALANCEBOT_RELIABLE_PUBLISH").ok().as_deref())
+    })
+    .clone()
+}
+
+/// Whether reliable writers wait for room ([`PublishMode::Wait`]).
+pub fn legacy_blocking_publish() -> bool {
+    publish_mode() == Ok(PublishMode::Wait)
+}
+
+/// Whether a loop's reliable writer whose window is full is replaced ([`PublishMode::Renew`]).
 pub fn renew_full_writers() -> bool {
-    !matches!(
-        std::env::var("BALANCEBOT_RELIABLE_PUBLISH").as_deref(),
-        Ok("wait") | Ok("drop")
-    )
+    publish_mode().unwrap_or(PublishMode::Renew) == PublishMode::Renew
 }
 
 /// The reliable send window of every reliable writer a node creates, samples: how many
@@ -67,11 +101,16 @@ pub const MAX_RELIABLE_SEND_WINDOW: i32 = 1 << 20;
 /// the slow reader loses its backlog, the local readers a few periods. A smaller window trades
 /// more replacements for a shorter repair after a partition (a 30 s backlog repaired over the
 /// link holds the workstation's recorder behind it for longer than the partition).
+///
+/// Read once per process, like [`publish_mode`].
 pub fn reliable_send_window() -> Result<i32, crate::EnvError> {
-    match std::env::var("BALANCEBOT_RELIABLE_SEND_WINDOW") {
-        Err(_) => Ok(RELIABLE_SEND_WINDOW),
-        Ok(text) => parse_send_window(&text),
-    }
+    static WINDOW: OnceLock<Result<i32, crate::EnvError>> = OnceLock::new();
+    WINDOW
+        .get_or_init(|| match std::env::var("BALANCEBOT_RELIABLE_SEND_WINDOW") {
+            Err(_) => Ok(RELIABLE_SEND_WINDOW),
+            Ok(text) => parse_send_window(&text),
+        })
+        .clone()
 }
 
 fn parse_send_window(text: &str) -> Result<i32, crate::EnvError> {
@@ -131,6 +170,26 @@ pub fn services() -> QosProfile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn publish_mode_is_renew_drop_or_wait() {
+        assert_eq!(PublishMode::parse(None).unwrap(), PublishMode::Renew);
+        assert_eq!(PublishMode::parse(Some("")).unwrap(), PublishMode::Renew);
+        assert_eq!(
+            PublishMode::parse(Some("renew")).unwrap(),
+            PublishMode::Renew
+        );
+        assert_eq!(
+            PublishMode::parse(Some(" drop")).unwrap(),
+            PublishMode::Drop
+        );
+        assert_eq!(PublishMode::parse(Some("wait")).unwrap(), PublishMode::Wait);
+        for bad in ["wiat", "Wait", "block", "0"] {
+            let e = PublishMode::parse(Some(bad)).unwrap_err().0;
+            assert!(e.starts_with("BALANCEBOT_RELIABLE_PUBLISH: "), "{e}");
+            assert!(e.contains("renew, drop or wait"), "{e}");
+        }
+    }
 
     #[test]
     fn send_window_is_a_bounded_whole_number_of_samples() {
