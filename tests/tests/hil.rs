@@ -196,12 +196,37 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
     let _serial = serial();
     let dir = scratch("four");
     for (index, controller) in ["pd", "lqr", "smc", "flc"].into_iter().enumerate() {
-        let link = dir.join(format!("tty-{controller}"));
-        let truth_csv = dir.join(format!("truth-{controller}.csv"));
-        let emulator_tag = format!("emulator-{controller}");
-        let mut emulator =
-            start_emulator(&dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
-        let run_dir = dir.join(format!("run-{controller}"));
+        for attempt in 1..=ATTEMPTS {
+            if run_balanced(&dir, index, controller, attempt) {
+                break;
+            }
+            assert!(
+                attempt < ATTEMPTS,
+                "{controller}: every one of {ATTEMPTS} attempts was spoiled by a stall of the machine"
+            );
+        }
+    }
+}
+
+/// How many times a controller's run is tried when a machine stall spoils it.
+const ATTEMPTS: u32 = 3;
+
+/// A bridge watchdog of the relaxed 0.25 s ([`RELAXED_BRIDGE`]) fires only when the bridge or
+/// the emulator went unscheduled that long: the loop is then disarmed and the emulated robot,
+/// whose MCU zeroes its motors, falls while the bridge reconnects (seen in a CI-like run:
+/// 8 emulator pauses, an IMU gap of 454 ms, the robot down 0.8 s later). Such a run says
+/// nothing about the controllers; the lines that mark it, from the bridge's log.
+const STALL_MARKS: [&str; 2] = ["link watchdog: no valid frame", "tilt estimate stale"];
+
+/// One run of `controller` through the bridge and its checks; false when a machine stall
+/// spoiled it (a bridge watchdog fired), in which case nothing else was judged.
+fn run_balanced(dir: &Path, index: usize, controller: &str, attempt: u32) -> bool {
+    {
+        let link = dir.join(format!("tty-{controller}-{attempt}"));
+        let truth_csv = dir.join(format!("truth-{controller}-{attempt}.csv"));
+        let emulator_tag = format!("emulator-{controller}-{attempt}");
+        let mut emulator = start_emulator(dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
+        let run_dir = dir.join(format!("run-{controller}-{attempt}"));
         let out = loopback_command("balancebot", domain(index as u32))
             .args(["run", "--hw"])
             .arg(&link)
@@ -226,12 +251,28 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
             .output()
             .expect("balancebot run starts");
         let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(emulator.interrupt(Duration::from_secs(10)));
+        let bridge_log = std::fs::read_to_string(run_dir.join("hw_bridge.log")).unwrap_or_default();
+        if let Some(mark) = bridge_log
+            .lines()
+            .find(|l| STALL_MARKS.iter().any(|m| l.contains(m)))
+        {
+            let pauses = emulator
+                .stderr()
+                .lines()
+                .find(|l| l.contains("pauses"))
+                .unwrap_or("")
+                .to_string();
+            eprintln!(
+                "{controller}: attempt {attempt} spoiled by a machine stall, tried again: {mark} ({pauses})"
+            );
+            return false;
+        }
         assert!(
             out.status.success(),
             "{controller}: balancebot run --hw failed ({}):\n{stderr}",
             out.status
         );
-        assert!(emulator.interrupt(Duration::from_secs(10)));
         let truth = Truth::read(&truth_csv);
         let free = truth.released();
         // 6 s of run at 1 kHz; the emulator stops its world while it is not scheduled, so a
@@ -306,6 +347,7 @@ fn all_four_controllers_balance_the_emulated_robot_through_hw_bridge_and_the_bag
             "{controller}: the estimated peak {peak_from_bag} rad does not match the push"
         );
     }
+    true
 }
 
 /// Writes a parameter file `node:\n  ros__parameters:\n    <lines>`.
