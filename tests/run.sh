@@ -7,6 +7,11 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n== %s\n' "$*"; }
 
+# Property tests draw from one fixed seed here, so that a failure in CI is the same failure on a
+# rerun (proptest prints the seed and the shrunk case); `cargo test` by hand draws a new seed
+# each run, which is how new cases get explored. PROPTEST_RNG_SEED=N tests/run.sh picks another.
+export PROPTEST_RNG_SEED="${PROPTEST_RNG_SEED:-20261217}"
+
 step "self-contained: nothing reads or points to a ../shared beside the checkout"
 # A path into it, or the folder's name as a string literal (a path built as parent / "shared").
 outside="\\.\\./shared|shared/(reference|fixtures|paper)|[\"']shared[\"']"
