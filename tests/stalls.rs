@@ -1,8 +1,9 @@
 //! One run of a loop node set beside reliable readers that stop acknowledging (issue 14,
-//! part 1), shared by `tests/tests/loop_stalls.rs` (what must hold on any machine: nothing
-//! dropped, the full window's writer replaced, no wait inside DDS of the length a reader
-//! causes) and `benches/reader_stalls.rs` (the wall-clock figures, baseline beside fault,
-//! against the goals: longest publish ≤ 1 ms, missed deadlines ≤ baseline + 1 %).
+//! part 1), shared by `tests/tests/loop_stalls.rs` (nothing dropped, the full window's writer
+//! replaced, no wait inside DDS of the length a reader causes, and the wall-clock goals when
+//! the hypervisor lets them be judged) and `benches/reader_stalls.rs` (the wall-clock figures,
+//! baseline beside fault, against the goals: longest publish ≤ 1 ms, missed deadlines ≤
+//! baseline + 1 %).
 //!
 //! A run: the plant side (plant_sim realtime at 1 kHz, or hw_bridge at 1 kHz on
 //! `mcu_emulator`'s pty) for `run_s` once connected, the controller (realtime), and two reliable
@@ -60,6 +61,28 @@ pub struct StallRun {
 pub struct StallReports {
     pub plant: TimingReport,
     pub controller: TimingReport,
+    /// The share of the machine's CPU time the hypervisor took for other guests while the run's
+    /// nodes ran, % (`/proc/stat` steal). A stolen virtual CPU stops every thread on it, which
+    /// no thread inside can tell from its own work: the wall-clock figures of a run with steal
+    /// measure the host, not the nodes (BENCHMARKS.md measured missed deadlines ≈ 0.6–0.7 ×
+    /// the steal at 12–27 % steal, and 0.00–0.11 % missed at 0.0–0.1 %).
+    pub steal_percent: f64,
+}
+
+/// The machine's CPU time so far: (stolen by the hypervisor, all), in clock ticks
+/// (`/proc/stat`, its first line: user nice system idle iowait irq softirq steal).
+fn cpu_times() -> (u64, u64) {
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let fields: Vec<u64> = stat
+        .lines()
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .skip(1)
+        .take(8)
+        .filter_map(|f| f.parse().ok())
+        .collect();
+    (fields.get(7).copied().unwrap_or(0), fields.iter().sum())
 }
 
 fn ros_args(pairs: &[String]) -> Vec<String> {
@@ -120,6 +143,7 @@ pub fn run(run: &StallRun) -> StallReports {
         })
         .unwrap_or_default();
     let loop_args = |pairs: &[String]| ros_args(&[pairs, &realtime[..]].concat());
+    let (steal_before, all_before) = cpu_times();
     let mut readers = readers(dir, run.domain);
     let mut emulator = None;
     let mut plant = match run.side {
@@ -188,6 +212,9 @@ pub fn run(run: &StallRun) -> StallReports {
     if let Some(mut mcu) = emulator {
         mcu.interrupt(Duration::from_secs(10));
     }
+    let (steal_after, all_after) = cpu_times();
+    let steal_percent = 100.0 * steal_after.saturating_sub(steal_before) as f64
+        / all_after.saturating_sub(all_before).max(1) as f64;
     let report = |node: &NodeProcess| {
         TimingReport::parse(&node.stdout()).unwrap_or_else(|| {
             panic!(
@@ -201,5 +228,6 @@ pub fn run(run: &StallRun) -> StallReports {
     StallReports {
         plant: report(&plant),
         controller: report(&controller),
+        steal_percent,
     }
 }

@@ -131,21 +131,6 @@ impl Figures {
     }
 }
 
-/// The machine's CPU time so far, (stolen by the hypervisor, all), in jiffies (`/proc/stat`).
-fn cpu_times() -> (u64, u64) {
-    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
-    let fields: Vec<u64> = stat
-        .lines()
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .skip(1)
-        .take(8)
-        .filter_map(|f| f.parse().ok())
-        .collect();
-    (fields.get(7).copied().unwrap_or(0), fields.iter().sum())
-}
-
 fn median(mut values: Vec<f64>) -> f64 {
     values.sort_by(f64::total_cmp);
     let n = values.len();
@@ -175,8 +160,11 @@ fn main() {
                 // the order of the columns turns every round, so that none always runs first
                 let c = (k + round) % COLUMNS.len();
                 let (column, fault, send_window) = COLUMNS[c];
-                let (steal_before, all_before) = cpu_times();
-                let StallReports { plant, controller } = run(&StallRun {
+                let StallReports {
+                    plant,
+                    controller,
+                    steal_percent: steal_pct,
+                } = run(&StallRun {
                     side,
                     fault,
                     run_s: options.seconds,
@@ -188,10 +176,7 @@ fn main() {
                     domain: options.domain + (done % 10) as u16,
                     dir: scratch.join(format!("{}-{c}-{round}", side.label())),
                 });
-                let (steal_after, all_after) = cpu_times();
                 done += 1;
-                let steal_pct = 100.0 * steal_after.saturating_sub(steal_before) as f64
-                    / all_after.saturating_sub(all_before).max(1) as f64;
                 let (p, k) = (Figures::of(&plant), Figures::of(&controller));
                 eprintln!(
                     "[{done}/{total}] round {} {} {column}: longest publish {:.0}/{:.0} µs, missed {:.2}/{:.2} % (plant side/controller), steal {steal_pct:.1} %",

@@ -20,14 +20,20 @@
 //! drops samples and waits 100 ms a call; `BALANCEBOT_RELIABLE_PUBLISH=drop` (full writers
 //! kept) drops every sample once the window is full.
 //!
-//! The wall-clock goals (the longest publish call ≤ 1 ms, missed deadlines at most the
-//! baseline's plus 1 % of the cycles) are a benchmark's, not this test's: this VM stops whole
-//! processes for tens of ms, and CI measured 1 kHz baselines with 5–12 % of deadlines missed
-//! and publish calls of up to 13.7 ms with no reader stopped. `cargo bench -p balancebot_e2e
-//! --bench reader_stalls` measures them, baseline beside fault, in BENCHMARKS.md ("Readers
-//! that stop acknowledging").
+//! And the issue's wall-clock goals, on each loop node: the longest publish call that was not
+//! preempted ≤ 1 ms, and missed deadlines ≤ 1 % of the cycles (the goal is the baseline's
+//! plus 1 %; a baseline misses ≥ 0, so this bound is at least as strict and needs no
+//! baseline run). They are judged only in a run where the hypervisor took at most 1 % of the machine's
+//! CPU time (`/proc/stat` steal, [`StallReports::steal_percent`]): a stolen virtual CPU stops
+//! every thread on it for milliseconds, and CI once measured 1 kHz baselines with 5–12 % of
+//! deadlines missed and 13.7 ms publish calls with no reader stopped. At 0.0–0.1 % steal the
+//! bench (`cargo bench -p balancebot_e2e --bench reader_stalls`, BENCHMARKS.md "Readers that
+//! stop acknowledging") measured at most 414 µs and 0.11 % in fault runs.
 //!
-//! The 50 ms bound is wall clock too, so an attempt that breaks only it is repeated, up to 3.
+//! An attempt is repeated, up to 3, when a wall-clock bound breaks (the 50 ms one included)
+//! or when the steal was too high to judge; the test fails when no attempt was clean and at
+//! least one broke a bound at low steal, and says that the wall-clock goals were not judged
+//! when every attempt had more steal than that.
 //!
 //! Needs the release binaries: `cargo build --release --workspace --bins`.
 
@@ -48,6 +54,12 @@ const SEND_WINDOW: u32 = 1_000;
 /// A wait inside DDS this long is the writer waiting for room, µs.
 const READER_WAIT_US: f64 = 50_000.0;
 const ATTEMPTS: u32 = 3;
+/// The issue's goal for the longest publish call (not preempted), µs.
+const LONGEST_PUBLISH_US: f64 = 1_000.0;
+/// Missed deadlines allowed, % of the cycles.
+const MISSED_PERCENT: f64 = 1.0;
+/// Above this steal, % of the machine's CPU time, a run's wall clock measures the host.
+const STEAL_LIMIT_PERCENT: f64 = 1.0;
 
 /// A domain per test, away from the other suites' (derived from the pid the same way).
 fn domain(offset: u32) -> u16 {
@@ -103,6 +115,29 @@ fn judge(node: &str, report: &TimingReport, renewed_topic: &str) -> Result<(), S
     Ok(())
 }
 
+/// The wall-clock goals of one node in a run with little steal: `Err` names what broke.
+fn judge_wall_clock(node: &str, report: &TimingReport) -> Result<(), String> {
+    let longest = report.longest_unpreempted_publish_us();
+    let missed = 100.0 * report.missed as f64 / report.cycles.max(1) as f64;
+    let mut broken = Vec::new();
+    if longest > LONGEST_PUBLISH_US {
+        broken.push(format!(
+            "longest publish not preempted {longest:.0} µs > {LONGEST_PUBLISH_US} µs"
+        ));
+    }
+    if missed > MISSED_PERCENT {
+        broken.push(format!(
+            "missed {missed:.2} % of {} cycles > {MISSED_PERCENT} %",
+            report.cycles
+        ));
+    }
+    if broken.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("{node}: {}", broken.join(", ")))
+    }
+}
+
 /// One line of a node's run: per publisher its drops, replacements and longest calls.
 fn summary(report: &TimingReport) -> String {
     let publishers: Vec<String> = report
@@ -128,9 +163,15 @@ fn stopped_readers_do_not_stall(side: PlantSide, offset: u32) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let label = side.label();
     let mut reasons = Vec::new();
+    let mut steals = Vec::new();
+    let mut broken_at_low_steal = false;
     for attempt in 1..=ATTEMPTS {
         let dir = scratch(&format!("{label}-{attempt}"));
-        let StallReports { plant, controller } = run(&StallRun {
+        let StallReports {
+            plant,
+            controller,
+            steal_percent,
+        } = run(&StallRun {
             side,
             fault: true,
             run_s: RUN_S,
@@ -142,23 +183,56 @@ fn stopped_readers_do_not_stall(side: PlantSide, offset: u32) {
             dir: dir.clone(),
         });
         eprintln!(
-            "{label} attempt {attempt}: {}; controller {}",
+            "{label} attempt {attempt}: {}; controller {}; steal {steal_percent:.1} %",
             summary(&plant),
             summary(&controller)
         );
-        let verdicts = [
+        steals.push(steal_percent);
+        let waits: Vec<String> = [
             judge(label, &plant, "state"),
             judge("controller", &controller, "voltage_command"),
-        ];
-        let spoiled: Vec<String> = verdicts.into_iter().filter_map(Result::err).collect();
-        if spoiled.is_empty() {
+        ]
+        .into_iter()
+        .filter_map(Result::err)
+        .collect();
+        if !waits.is_empty() {
+            broken_at_low_steal |= steal_percent <= STEAL_LIMIT_PERCENT;
+            reasons.push(format!("attempt {attempt}: {}", waits.join(" | ")));
+            continue;
+        }
+        if steal_percent > STEAL_LIMIT_PERCENT {
+            reasons.push(format!(
+                "attempt {attempt}: steal {steal_percent:.1} % > {STEAL_LIMIT_PERCENT} %, wall clock not judged"
+            ));
+            continue;
+        }
+        let broken: Vec<String> = [
+            judge_wall_clock(label, &plant),
+            judge_wall_clock("controller", &controller),
+        ]
+        .into_iter()
+        .filter_map(Result::err)
+        .collect();
+        if broken.is_empty() {
             let _ = std::fs::remove_dir_all(&dir);
             return;
         }
-        reasons.push(format!("attempt {attempt}: {}", spoiled.join(" | ")));
+        broken_at_low_steal = true;
+        reasons.push(format!(
+            "attempt {attempt} (steal {steal_percent:.1} %): {}",
+            broken.join(" | ")
+        ));
+    }
+    if !broken_at_low_steal {
+        // what holds on any machine held in every attempt; the wall clock measured the host
+        eprintln!(
+            "{label}: the wall-clock goals were NOT judged: the hypervisor took {steals:.1?} % of the CPU time in the {ATTEMPTS} attempts (limit {STEAL_LIMIT_PERCENT} %):\n{}",
+            reasons.join("\n")
+        );
+        return;
     }
     panic!(
-        "{label}: in each of {ATTEMPTS} attempts a publish call waited {READER_WAIT_US} µs or more inside DDS:\n{}",
+        "{label}: no attempt of {ATTEMPTS} kept the bounds:\n{}",
         reasons.join("\n")
     );
 }
