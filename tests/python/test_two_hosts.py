@@ -39,6 +39,7 @@ finalizer), with the nftables tables inside them. Needs root and `ip`, `nft`, `t
 the reason otherwise. Figures of each run go to stdout (`pytest -s`) and to
 `$BALANCEBOT_TWO_HOSTS_OUT/<test>.json` when that is set.
 """
+from collections import Counter
 import itertools
 import json
 import os
@@ -390,10 +391,18 @@ def run_two_hosts(hosts: TwoHosts, controller_on: str = "robot", static_peers: b
 
     # plant time → wall: a state's stamp is the system time at the first command + plant time
     by_state = {}
+    in_bag = Counter()
     for stamp, log, x, theta in run.bag_states:
         by_state.setdefault((x, theta), (stamp, log))
+        in_bag[(x, theta)] += 1
     run.row_in_bag = [(r[1], r[3]) in by_state for r in run.rows]
-    offsets = [by_state[(r[1], r[3])][0] - r[0] for r in run.rows[1:] if (r[1], r[3]) in by_state]
+    # Only states that occur once in the CSV and once in the bag pair a row with its stamp: a
+    # robot lying fallen repeats one (x, θ) for many seconds, and matching those rows to the
+    # first stamp of that state moved the median by 1.2 s after a 30 s partition (the window
+    # analysis then judged rows from before the fault).
+    in_csv = Counter((r[1], r[3]) for r in run.rows)
+    offsets = [by_state[(r[1], r[3])][0] - r[0] for r in run.rows[1:]
+               if in_csv[(r[1], r[3])] == 1 and in_bag.get((r[1], r[3])) == 1]
     run.offset = sorted(offsets)[len(offsets) // 2] if offsets else connected
     run.by_state = by_state
     return run
