@@ -48,6 +48,25 @@ step "ROS 2 Jazzy wheels (.venv) and the interface package (colcon + rosidl, tar
     -r tests/python/requirements-jazzy.txt -c tests/python/constraints-jazzy.txt
 tests/jazzy/build_msgs.sh
 
+# tests/python/test_two_hosts.py puts the robot and the workstation in two network namespaces
+# and injects the link's faults with nftables and tc: as root, Debian's packages when a tool
+# is missing (a fresh machine has iproute2 but no nft); without them the test skips, saying so.
+step "network tools for the two-host test (Debian: nftables, iproute2)"
+missing=()
+command -v nft >/dev/null 2>&1 || missing+=(nftables)
+{ command -v ip >/dev/null 2>&1 && command -v tc >/dev/null 2>&1; } || missing+=(iproute2)
+if [ ${#missing[@]} -eq 0 ]; then
+    echo "nft, ip and tc are there"
+elif [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
+    export DEBIAN_FRONTEND=noninteractive
+    if ! apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null; then
+        apt-get update -q >/dev/null && apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null \
+            || echo "installing ${missing[*]} failed: test_two_hosts.py will skip" >&2
+    fi
+else
+    echo "no ${missing[*]} and no root apt-get here: test_two_hosts.py will skip" >&2
+fi
+
 step "interop checks against python-control, scipy, Cyclone DDS and ROS 2 Jazzy (rclpy, Fast DDS)"
 BALANCEBOT_BIN="$PWD/target/release/balancebot" ROSNODE_BIN_DIR="$PWD/target/release" \
     .venv/bin/python -m pytest tests/python -q
