@@ -313,14 +313,12 @@ impl RosNode {
         qos: QosProfile,
     ) -> Result<Publisher<M>, NodeError> {
         let topic_name = self.ros_name(name)?;
-        let topic = match qos.reliability {
-            // (the legacy comparison keeps RustDDS's window unless one is asked for, so that
-            // the stall test can fill it in seconds with either behaviour)
-            ros2_client::qos::Reliability::Reliable { .. }
-                if !crate::qos::legacy_blocking_publish()
-                    || std::env::var_os("BALANCEBOT_RELIABLE_SEND_WINDOW").is_some() =>
-            {
-                let window = crate::qos::reliable_send_window()?;
+        let window = match qos.reliability {
+            ros2_client::qos::Reliability::Reliable { .. } => crate::qos::writer_send_window()?,
+            _ => None,
+        };
+        let topic = match window {
+            Some(window) => {
                 let dds_qos = QosPolicies::from(&qos).modify_by(
                     &QosPolicyBuilder::new()
                         .resource_limits(policy::ResourceLimits {
@@ -340,7 +338,7 @@ impl RosNode {
                     )
                     .map_err(dds("creating the topic"))?
             }
-            _ => self
+            None => self
                 .node
                 .create_topic(&topic_name, M::message_type_name(), &qos)
                 .map_err(dds("creating the topic"))?,

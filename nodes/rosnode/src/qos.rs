@@ -104,11 +104,29 @@ pub const MAX_RELIABLE_SEND_WINDOW: i32 = 1 << 20;
 ///
 /// Read once per process, like [`publish_mode`].
 pub fn reliable_send_window() -> Result<i32, crate::EnvError> {
-    static WINDOW: OnceLock<Result<i32, crate::EnvError>> = OnceLock::new();
+    Ok(asked_send_window()?.unwrap_or(RELIABLE_SEND_WINDOW))
+}
+
+/// The window a node's reliable writers are made with, or `None` where RustDDS keeps its own
+/// (8192 samples): the `wait` comparison without `BALANCEBOT_RELIABLE_SEND_WINDOW`. With a
+/// window asked for, `wait` gets it too, so that the stall test fills it in seconds with
+/// either behaviour.
+pub fn writer_send_window() -> Result<Option<i32>, crate::EnvError> {
+    let asked = asked_send_window()?;
+    Ok(if legacy_blocking_publish() && asked.is_none() {
+        None
+    } else {
+        Some(asked.unwrap_or(RELIABLE_SEND_WINDOW))
+    })
+}
+
+/// `BALANCEBOT_RELIABLE_SEND_WINDOW`, parsed the first time it is asked for; `None` if unset.
+fn asked_send_window() -> Result<Option<i32>, crate::EnvError> {
+    static WINDOW: OnceLock<Result<Option<i32>, crate::EnvError>> = OnceLock::new();
     WINDOW
         .get_or_init(|| match std::env::var("BALANCEBOT_RELIABLE_SEND_WINDOW") {
-            Err(_) => Ok(RELIABLE_SEND_WINDOW),
-            Ok(text) => parse_send_window(&text),
+            Err(_) => Ok(None),
+            Ok(text) => parse_send_window(&text).map(Some),
         })
         .clone()
 }
