@@ -221,132 +221,130 @@ const STALL_MARKS: [&str; 2] = ["link watchdog: no valid frame", "tilt estimate 
 /// One run of `controller` through the bridge and its checks; false when a machine stall
 /// spoiled it (a bridge watchdog fired), in which case nothing else was judged.
 fn run_balanced(dir: &Path, index: usize, controller: &str, attempt: u32) -> bool {
+    let link = dir.join(format!("tty-{controller}-{attempt}"));
+    let truth_csv = dir.join(format!("truth-{controller}-{attempt}.csv"));
+    let emulator_tag = format!("emulator-{controller}-{attempt}");
+    let mut emulator = start_emulator(dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
+    let run_dir = dir.join(format!("run-{controller}-{attempt}"));
+    let out = loopback_command("balancebot", domain(index as u32))
+        .args(["run", "--hw"])
+        .arg(&link)
+        .args(["--hil-disturbance", "--controller", controller])
+        .args(["--scenario", "paper-impulse", "--format", "json"])
+        // the push 2.5 s after the loop closed, once the release transient (the robot is held
+        // until armed) has died out; 3.5 s to settle: the test runs in real time
+        .args([
+            "-p",
+            "disturbance.start_s:=2.5",
+            "-p",
+            "balancebot.duration_s:=6.0",
+        ])
+        .args(
+            RELAXED_BRIDGE
+                .iter()
+                .flat_map(|p| ["-p".to_string(), format!("hw_bridge.{p}")]),
+        )
+        .args(["-p", &format!("controller.{RELAXED_CONTROLLER}")])
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .output()
+        .expect("balancebot run starts");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(emulator.interrupt(Duration::from_secs(10)));
+    let bridge_log = std::fs::read_to_string(run_dir.join("hw_bridge.log")).unwrap_or_default();
+    if let Some(mark) = bridge_log
+        .lines()
+        .find(|l| STALL_MARKS.iter().any(|m| l.contains(m)))
     {
-        let link = dir.join(format!("tty-{controller}-{attempt}"));
-        let truth_csv = dir.join(format!("truth-{controller}-{attempt}.csv"));
-        let emulator_tag = format!("emulator-{controller}-{attempt}");
-        let mut emulator = start_emulator(dir, &emulator_tag, &link, &truth_csv, 11 + index as u64);
-        let run_dir = dir.join(format!("run-{controller}-{attempt}"));
-        let out = loopback_command("balancebot", domain(index as u32))
-            .args(["run", "--hw"])
-            .arg(&link)
-            .args(["--hil-disturbance", "--controller", controller])
-            .args(["--scenario", "paper-impulse", "--format", "json"])
-            // the push 2.5 s after the loop closed, once the release transient (the robot is held
-            // until armed) has died out; 3.5 s to settle: the test runs in real time
-            .args([
-                "-p",
-                "disturbance.start_s:=2.5",
-                "-p",
-                "balancebot.duration_s:=6.0",
-            ])
-            .args(
-                RELAXED_BRIDGE
-                    .iter()
-                    .flat_map(|p| ["-p".to_string(), format!("hw_bridge.{p}")]),
-            )
-            .args(["-p", &format!("controller.{RELAXED_CONTROLLER}")])
-            .arg("--run-dir")
-            .arg(&run_dir)
-            .output()
-            .expect("balancebot run starts");
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(emulator.interrupt(Duration::from_secs(10)));
-        let bridge_log = std::fs::read_to_string(run_dir.join("hw_bridge.log")).unwrap_or_default();
-        if let Some(mark) = bridge_log
+        let pauses = emulator
+            .stderr()
             .lines()
-            .find(|l| STALL_MARKS.iter().any(|m| l.contains(m)))
-        {
-            let pauses = emulator
-                .stderr()
-                .lines()
-                .find(|l| l.contains("pauses"))
-                .unwrap_or("")
-                .to_string();
-            eprintln!(
-                "{controller}: attempt {attempt} spoiled by a machine stall, tried again: {mark} ({pauses})"
-            );
-            return false;
-        }
-        assert!(
-            out.status.success(),
-            "{controller}: balancebot run --hw failed ({}):\n{stderr}",
-            out.status
+            .find(|l| l.contains("pauses"))
+            .unwrap_or("")
+            .to_string();
+        eprintln!(
+            "{controller}: attempt {attempt} spoiled by a machine stall, tried again: {mark} ({pauses})"
         );
-        let truth = Truth::read(&truth_csv);
-        let free = truth.released();
-        // 6 s of run at 1 kHz; the emulator stops its world while it is not scheduled, so a
-        // loaded machine leaves fewer rows
-        assert!(
-            free.len() > 3000,
-            "{controller}: only {} truth rows after release",
-            free.len()
-        );
-        let peak = Truth::max_abs_tilt(free);
-        assert!(peak < MAX_TILT_RAD, "{controller}: |θ| reached {peak} rad");
-        assert_push_arrived(controller, &emulator.stderr(), &truth);
-        let tail = &free[free.len() - 500..];
-        let tail_peak = Truth::max_abs_tilt(tail);
-        assert!(
-            tail_peak < SETTLED_TILT_RAD,
-            "{controller}: still |θ| = {tail_peak} rad in the last 0.5 s"
-        );
-
-        // the bag of the run reads like a simulation's
-        let bag = run_dir.join("bag");
-        let analyzed = Command::new(binary("balancebot"))
-            .arg("analyze")
-            .arg(&bag)
-            .args(["--format", "json"])
-            .output()
-            .expect("balancebot analyze starts");
-        assert!(
-            analyzed.status.success(),
-            "{controller}: analyze failed:\n{}",
-            String::from_utf8_lossy(&analyzed.stderr)
-        );
-        let info = Command::new(binary("balancebot"))
-            .args(["bag", "info"])
-            .arg(&bag)
-            .output()
-            .expect("balancebot bag info starts");
-        let info = String::from_utf8_lossy(&info.stdout);
-        let status_count: u64 = info
-            .lines()
-            .find(|l| l.starts_with("| /hw_bridge/status |"))
-            .and_then(|l| {
-                l.trim_end_matches('|')
-                    .rsplit('|')
-                    .next()?
-                    .trim()
-                    .parse()
-                    .ok()
-            })
-            .unwrap_or_else(|| panic!("{controller}: no /hw_bridge/status in the bag:\n{info}"));
-        // 20 Hz over a 6 s run, plus one per fault
-        assert!(
-            status_count > 50,
-            "{controller}: {status_count} bridge status messages in the bag"
-        );
-        let rows: serde_json::Value = serde_json::from_slice(&analyzed.stdout).unwrap();
-        let rows = rows
-            .as_array()
-            .expect("a JSON array of (bag, signal) objects");
-        let theta = rows
-            .iter()
-            .find(|row| row["signal"] == "theta")
-            .unwrap_or_else(|| panic!("{controller}: no theta signal in {rows:?}"));
-        assert_eq!(theta["controller"], controller);
-        let peak_from_bag = theta["peak_deviation"]
-            .as_f64()
-            .map(f64::abs)
-            .unwrap_or_else(|| panic!("{controller}: no peak_deviation in {theta}"));
-        // the bag holds the bridge's estimate: it sees the push too, within the filter's error
-        assert!(
-            peak_from_bag > PUSH_TILT_RAD / 2.0 && peak_from_bag < MAX_TILT_RAD,
-            "{controller}: the estimated peak {peak_from_bag} rad does not match the push"
-        );
+        return false;
     }
+    assert!(
+        out.status.success(),
+        "{controller}: balancebot run --hw failed ({}):\n{stderr}",
+        out.status
+    );
+    let truth = Truth::read(&truth_csv);
+    let free = truth.released();
+    // 6 s of run at 1 kHz; the emulator stops its world while it is not scheduled, so a
+    // loaded machine leaves fewer rows
+    assert!(
+        free.len() > 3000,
+        "{controller}: only {} truth rows after release",
+        free.len()
+    );
+    let peak = Truth::max_abs_tilt(free);
+    assert!(peak < MAX_TILT_RAD, "{controller}: |θ| reached {peak} rad");
+    assert_push_arrived(controller, &emulator.stderr(), &truth);
+    let tail = &free[free.len() - 500..];
+    let tail_peak = Truth::max_abs_tilt(tail);
+    assert!(
+        tail_peak < SETTLED_TILT_RAD,
+        "{controller}: still |θ| = {tail_peak} rad in the last 0.5 s"
+    );
+
+    // the bag of the run reads like a simulation's
+    let bag = run_dir.join("bag");
+    let analyzed = Command::new(binary("balancebot"))
+        .arg("analyze")
+        .arg(&bag)
+        .args(["--format", "json"])
+        .output()
+        .expect("balancebot analyze starts");
+    assert!(
+        analyzed.status.success(),
+        "{controller}: analyze failed:\n{}",
+        String::from_utf8_lossy(&analyzed.stderr)
+    );
+    let info = Command::new(binary("balancebot"))
+        .args(["bag", "info"])
+        .arg(&bag)
+        .output()
+        .expect("balancebot bag info starts");
+    let info = String::from_utf8_lossy(&info.stdout);
+    let status_count: u64 = info
+        .lines()
+        .find(|l| l.starts_with("| /hw_bridge/status |"))
+        .and_then(|l| {
+            l.trim_end_matches('|')
+                .rsplit('|')
+                .next()?
+                .trim()
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("{controller}: no /hw_bridge/status in the bag:\n{info}"));
+    // 20 Hz over a 6 s run, plus one per fault
+    assert!(
+        status_count > 50,
+        "{controller}: {status_count} bridge status messages in the bag"
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&analyzed.stdout).unwrap();
+    let rows = rows
+        .as_array()
+        .expect("a JSON array of (bag, signal) objects");
+    let theta = rows
+        .iter()
+        .find(|row| row["signal"] == "theta")
+        .unwrap_or_else(|| panic!("{controller}: no theta signal in {rows:?}"));
+    assert_eq!(theta["controller"], controller);
+    let peak_from_bag = theta["peak_deviation"]
+        .as_f64()
+        .map(f64::abs)
+        .unwrap_or_else(|| panic!("{controller}: no peak_deviation in {theta}"));
+    // the bag holds the bridge's estimate: it sees the push too, within the filter's error
+    assert!(
+        peak_from_bag > PUSH_TILT_RAD / 2.0 && peak_from_bag < MAX_TILT_RAD,
+        "{controller}: the estimated peak {peak_from_bag} rad does not match the push"
+    );
     true
 }
 
